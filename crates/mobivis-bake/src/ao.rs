@@ -249,6 +249,44 @@ pub fn ray_traced_ao(
         .collect()
 }
 
+/// How far an AO image is from the reference, over the pixels the
+/// reference sees geometry at (access in [0, 1]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AccessError {
+    /// Mean squared error.
+    pub mse: f64,
+    /// Mean absolute error.
+    pub mae: f64,
+    /// Peak signal-to-noise ratio, dB (peak 1; 99 when equal).
+    pub psnr: f64,
+    /// Pixels compared.
+    pub pixels: usize,
+}
+
+/// Compares `img` (access per pixel, as `reference`) with `reference`.
+pub fn access_error(img: &[f32], reference: &[Option<f32>]) -> AccessError {
+    let (mut se, mut ae, mut n) = (0.0f64, 0.0f64, 0usize);
+    for (a, r) in img.iter().zip(reference) {
+        if let Some(r) = r {
+            let d = (*a as f64) - (*r as f64);
+            se += d * d;
+            ae += d.abs();
+            n += 1;
+        }
+    }
+    let mse = se / n.max(1) as f64;
+    let psnr = if mse > 0.0 { (10.0 * (1.0 / mse).log10()).min(99.0) } else { 99.0 };
+    AccessError { mse, mae: ae / n.max(1) as f64, psnr, pixels: n }
+}
+
+/// The kernel data of the screen-space passes for `kind` and `n` points:
+/// the disc points and their Malley lift onto the hemisphere.
+pub fn kernel(kind: KernelKind, n: usize) -> (Vec<Vec2>, Vec<Vec3>) {
+    let disc = disc_kernel(kind, n);
+    let hemi = malley_hemisphere(&disc);
+    (disc, hemi)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -283,6 +321,16 @@ mod tests {
         let r = cosine_directions(4096);
         let mean = r.iter().copied().sum::<Vec3>() / r.len() as f32;
         assert!((mean.z - 2.0 / 3.0).abs() < 1e-3 && mean.x.abs() < 1e-3 && mean.y.abs() < 1e-3, "{mean}");
+    }
+
+    #[test]
+    fn access_error_of_known_images() {
+        let r = [Some(1.0), Some(0.5), None];
+        let e = access_error(&[1.0, 0.4, 0.0], &r);
+        assert_eq!(e.pixels, 2);
+        assert!((e.mse - 0.005).abs() < 1e-9 && (e.mae - 0.05).abs() < 1e-9);
+        assert!((e.psnr - 10.0 * 200f64.log10()).abs() < 1e-6);
+        assert_eq!(access_error(&[1.0, 0.5, 0.3], &r).psnr, 99.0);
     }
 
     #[test]

@@ -12,6 +12,7 @@
 //! beside the module that binds them; every one is validated with naga in a
 //! unit test. Errors are [`mobivis_gpu::GpuError`]; GPU objects carry labels.
 
+pub mod ao;
 pub mod env;
 pub mod frame;
 mod fullscreen;

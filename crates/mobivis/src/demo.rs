@@ -160,6 +160,47 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
         mobivis_bake::metrics::psnr_rgb8(&images[0].1, &images[1].1),
         images[1].0.display()
     );
-    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 3, out.display());
+    // Ambient occlusion of the same view: the ray-traced reference, then
+    // each algorithm optimized for a phone (half resolution, 8–16 Poisson
+    // samples, separable bilateral filter), with its error.
+    let (aw, ah) = (384, 216);
+    let t = std::time::Instant::now();
+    let radius = 0.05 * scene.bounds().size().length();
+    let ao_scene = crate::ao::AoScene { scene, view, radius };
+    let reference = crate::ao::reference(&ao_scene, aw, ah, 256);
+    let file = out.join("ao-spheres-reference.png");
+    mobivis_io::write_png(&file, aw, ah, &crate::ao::grey(reference.iter().map(|v| v.unwrap_or(1.0))))?;
+    println!(
+        "{:<16} {:<10} {:>9} {:>9} {:>9.1} {:>10}  {}",
+        "spheres (AO)",
+        "ray-traced",
+        format!("{aw}x{ah}"),
+        "–",
+        t.elapsed().as_secs_f64() * 1e3,
+        renderer.triangles,
+        file.display()
+    );
+    let target = mobivis_gpu::OffscreenTarget::new(&gpu, aw, ah, "demo ao frame")?;
+    let algos = mobivis_render::ao::AoAlgorithm::ALL;
+    for &algo in algos {
+        let t = std::time::Instant::now();
+        let settings = mobivis_render::ao::AoSettings::optimized(algo, radius);
+        let ao = mobivis_render::ao::AoRenderer::new(&gpu, &renderer, &settings, &crate::ao::kernels_for(&settings))?;
+        let (values, px) = crate::ao::render_frames(&gpu, &renderer, &ao, &ao_scene.view, &target, 1)?;
+        let file = out.join(format!("ao-spheres-{algo}.png"));
+        mobivis_io::write_png(&file, aw, ah, &px)?;
+        println!(
+            "{:<16} {:<10} {:>9} {:>9} {:>9.1} {:>10}  {} (PSNR {:.1} dB vs the reference)",
+            "spheres (AO)",
+            algo.name(),
+            format!("{aw}x{ah}"),
+            "–",
+            t.elapsed().as_secs_f64() * 1e3,
+            renderer.triangles,
+            file.display(),
+            mobivis_bake::ao::access_error(&values, &reference).psnr
+        );
+    }
+    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 4 + algos.len(), out.display());
     Ok(())
 }

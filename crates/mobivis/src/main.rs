@@ -1,6 +1,7 @@
 //! `mobivis` — the command-line tool. Thin: parsing and printing only; the
 //! work lives in the libraries.
 
+mod ao;
 mod bench;
 mod demo;
 mod env;
@@ -75,6 +76,8 @@ enum RenderWhat {
     Env(env::RenderEnvArgs),
     /// A mesh (glTF, OBJ, PLY, OFF, Bézier teapot) with physically based deferred shading and image-based light.
     Scene(Box<scene::RenderSceneArgs>),
+    /// Screen-space ambient occlusion of a mesh (Crytek, Alchemy, HBAO, StarCraft II, GTAO), or its ray-traced reference.
+    Ao(Box<ao::RenderAoArgs>),
 }
 
 #[derive(Debug, Subcommand)]
@@ -85,6 +88,8 @@ enum BenchWhat {
     Env(env::BenchEnvArgs),
     /// Frame times and bytes read / written per frame of every G-buffer layout, transient and forward variants.
     Scene(Box<scene::BenchSceneArgs>),
+    /// Every AO algorithm naive, optimized and progressive: frame time, speed-up and error against ray-traced AO.
+    Ao(Box<ao::BenchAoArgs>),
 }
 
 fn main() -> ExitCode {
@@ -95,10 +100,12 @@ fn main() -> ExitCode {
         Command::Render { what: RenderWhat::Volume(a) } => render::run(&a),
         Command::Render { what: RenderWhat::Env(a) } => env::run_render(&a),
         Command::Render { what: RenderWhat::Scene(a) } => scene::run_render(&a),
+        Command::Render { what: RenderWhat::Ao(a) } => ao::run_render(&a),
         Command::Demo { out, size } => demo::run(&out, &size),
         Command::Bench { what: BenchWhat::Volume(a) } => bench::run(&a),
         Command::Bench { what: BenchWhat::Env(a) } => env::run_bench(&a),
         Command::Bench { what: BenchWhat::Scene(a) } => scene::run_bench(&a),
+        Command::Bench { what: BenchWhat::Ao(a) } => ao::run_bench(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -84,31 +84,37 @@ pub(crate) struct RenderSceneArgs {
 }
 
 pub(crate) fn load_model(a: &SceneArgs) -> Result<Scene> {
-    if a.model == BUILTIN_SPHERES {
+    load_model_file(&a.model, a.subdivisions, &a.up)
+}
+
+/// Reads `model` (or the built-in scene): `subdivisions` quads per side of
+/// Bézier patches, `up` = y, z or auto.
+pub(crate) fn load_model_file(model: &str, subdivisions: u32, up: &str) -> Result<Scene> {
+    if model == BUILTIN_SPHERES {
         return Ok(mobivis_data::synthetic::material_spheres());
     }
-    if !(1..=256).contains(&a.subdivisions) {
-        return Err(bad(format!("--subdivisions {}: expected 1 to 256", a.subdivisions)));
+    if !(1..=256).contains(&subdivisions) {
+        return Err(bad(format!("--subdivisions {}: expected 1 to 256", subdivisions)));
     }
-    if let Some(hint) = model_hint(&a.model) {
+    if let Some(hint) = model_hint(model) {
         return Err(bad(hint));
     }
-    let opts = mobivis_io::MeshOptions { teapot_subdivisions: a.subdivisions, ..Default::default() };
-    let z_up = match a.up.as_str() {
+    let opts = mobivis_io::MeshOptions { teapot_subdivisions: subdivisions, ..Default::default() };
+    let z_up = match up {
         "y" => false,
         "z" => true,
-        "auto" => mobivis_io::MeshFormat::detect(Path::new(&a.model)) == Some(mobivis_io::MeshFormat::Bezier),
+        "auto" => mobivis_io::MeshFormat::detect(Path::new(model)) == Some(mobivis_io::MeshFormat::Bezier),
         other => return Err(bad(format!("--up '{other}': use y, z or auto"))),
     };
-    let mut scene = mobivis_io::read_mesh(Path::new(&a.model), &opts)?;
+    let mut scene = mobivis_io::read_mesh(Path::new(model), &opts)?;
     if scene.triangle_count() == 0 {
-        return Err(bad(format!("{}: the model has no triangles", a.model)));
+        return Err(bad(format!("{}: the model has no triangles", model)));
     }
     if z_up {
         // (x, y, z) → (x, z, −y): a rotation about +X, so +Z becomes +Y.
         let r = glam::Mat4::from_rotation_x(-std::f32::consts::FRAC_PI_2);
         for m in &mut scene.meshes {
-            m.transform(r).map_err(|e| bad(format!("{}: {e}", a.model)))?;
+            m.transform(r).map_err(|e| bad(format!("{}: {e}", model)))?;
         }
     }
     Ok(scene)

@@ -252,6 +252,12 @@ fn demo_renders_every_mode_of_both_datasets() {
         let mip = read_png(&dir.join(format!("{ds}-mip.png")));
         assert!(mip.get_pixel(24, 20)[0] > 50, "{ds}: MIP centre is dark");
     }
+    // The AO showcase: the reference and every algorithm, each with its error.
+    for name in ["reference", "crytek", "alchemy", "hbao", "sc2", "gtao"] {
+        let img = read_png(&dir.join(format!("ao-spheres-{name}.png")));
+        assert!(img.pixels().any(|p| p[0] < 200), "ao-spheres-{name}.png shows occlusion");
+        assert!(table.contains(&format!("ao-spheres-{name}.png")), "the table lists AO {name}");
+    }
 }
 
 #[test]
@@ -618,4 +624,135 @@ fn scene_lightmap_options_are_checked() {
         }
         assert_bad_input(&args, &png);
     }
+}
+
+#[test]
+fn ao_bad_input_exits_2_with_one_line_and_no_output() {
+    let dir = scratch("aobad");
+    let png = dir.join("ao.png");
+    let p = png.to_str().unwrap();
+    let jpg = dir.join("ao.jpg");
+    let json = dir.join("ao.json");
+    let s = "builtin:spheres";
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["render", "ao", "/nonexistent/model.glb", "-o", p],
+        vec!["render", "ao", s, "--algo", "ssao", "-o", p],
+        vec!["render", "ao", s, "--samples", "3", "-o", p],
+        vec!["render", "ao", s, "--samples", "33", "-o", p],
+        vec!["render", "ao", s, "--kernel", "halton", "-o", p],
+        vec!["render", "ao", s, "--res", "eighth", "-o", p],
+        vec!["render", "ao", s, "--blur", "gauss", "-o", p],
+        vec!["render", "ao", s, "--blur-radius", "0", "-o", p],
+        vec!["render", "ao", s, "--depth", "r8", "-o", p],
+        vec!["render", "ao", s, "--normals", "xyz", "-o", p],
+        vec!["render", "ao", s, "--reconstruct", "guess", "-o", p],
+        vec!["render", "ao", s, "--preset", "fast", "-o", p],
+        vec!["render", "ao", s, "--progressive", "5000", "-o", p],
+        vec!["render", "ao", s, "--radius", "0", "-o", p],
+        vec!["render", "ao", s, "--rays", "4", "--reference", "-o", p],
+        vec!["render", "ao", s, "-o", jpg.to_str().unwrap()],
+        vec!["bench", "ao", s, "--algos", "crytek,foo", "--json", json.to_str().unwrap()],
+        vec!["bench", "ao", s, "--progressive", "1", "--json", json.to_str().unwrap()],
+    ];
+    for args in cases {
+        assert_bad_input(&args, &png);
+        assert!(!json.exists());
+    }
+}
+
+/// The least PSNR of `render ao` against its reference on the built-in
+/// spheres at 96×72 (see the test for the measured range).
+const MIN_PSNR: f64 = 12.0;
+
+#[test]
+fn render_ao_is_close_to_its_ray_traced_reference() {
+    let dir = scratch("aorender");
+    let reference = dir.join("reference.png");
+    let o = mobivis(&[
+        "render",
+        "ao",
+        "builtin:spheres",
+        "--reference",
+        "--size",
+        "96x72",
+        "-o",
+        reference.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = read_png(&reference);
+    // The spheres darken the floor where they touch it.
+    assert!(r.pixels().any(|p| p[0] < 128), "the reference shows contact occlusion");
+    if !has_gpu() {
+        return;
+    }
+    for algo in ["crytek", "alchemy", "hbao", "sc2", "gtao"] {
+        for preset in ["naive", "optimized", "progressive"] {
+            let out = dir.join(format!("{algo}-{preset}.png"));
+            let o = mobivis(&[
+                "render",
+                "ao",
+                "builtin:spheres",
+                "--algo",
+                algo,
+                "--preset",
+                preset,
+                "--size",
+                "96x72",
+                "--compare",
+                "-o",
+                out.to_str().unwrap(),
+            ]);
+            assert!(o.status.success(), "{algo} {preset}: {}", stderr(&o));
+            assert_eq!(read_png(&out).dimensions(), (96, 72));
+            let text = String::from_utf8_lossy(&o.stdout);
+            let psnr: f64 = text
+                .split("PSNR ")
+                .nth(1)
+                .and_then(|t| t.split(' ').next())
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("{algo} {preset}: no PSNR in {text}"));
+            println!("{algo} {preset}: {psnr:.2} dB");
+            assert!(psnr >= MIN_PSNR, "{algo} {preset}: {psnr:.1} dB against the reference");
+        }
+    }
+}
+
+#[test]
+fn bench_ao_writes_every_run_with_time_and_error() {
+    if !has_gpu() {
+        return;
+    }
+    let dir = scratch("benchao");
+    let json = dir.join("ao.json");
+    let o = mobivis(&[
+        "bench",
+        "ao",
+        "builtin:spheres",
+        "--size",
+        "64x48",
+        "--frames",
+        "1",
+        "--warmup",
+        "0",
+        "--rays",
+        "16",
+        "--progressive",
+        "2",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(doc["bench"], "ao");
+    let runs = doc["runs"].as_array().unwrap();
+    for algo in ["crytek", "alchemy", "hbao", "sc2", "gtao"] {
+        for variant in ["naive", "optimized", "progressive"] {
+            let name = format!("{algo}/{variant}");
+            let r = runs.iter().find(|r| r["name"] == name).unwrap_or_else(|| panic!("{name} missing"));
+            assert!(r["ms_p50"].as_f64().is_some_and(|v| v > 0.0), "{name}");
+            let psnr = r["psnr_vs_reference"].as_f64().unwrap();
+            assert!((5.0..=99.0).contains(&psnr), "{name}: {psnr}");
+        }
+    }
+    assert_eq!(doc["filters"].as_array().map(|f| f.len()), Some(5));
 }

@@ -11,7 +11,7 @@
 
 mod bandwidth;
 mod gbuffer;
-mod renderer;
+pub(crate) mod renderer;
 
 pub use bandwidth::{Coverage, PassTraffic, traffic};
 pub use gbuffer::{GBuffer, PACK_WGSL, attachments_in_use, gbuffer_round_trip, output_wgsl, probe_wgsl, wgpu_format};

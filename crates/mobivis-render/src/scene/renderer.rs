@@ -25,6 +25,19 @@ const TONEMAP_WGSL: &str = include_str!("tonemap.wgsl");
 /// Floats per interleaved vertex: position 3, normal 3, tangent 4, uv0 2, uv1 2.
 const VERTEX_FLOATS: usize = 14;
 
+/// The vertex attributes of the interleaved vertex.
+const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 5] =
+    wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2, 4 => Float32x2];
+
+/// The layout of the scene's vertex buffers.
+pub(crate) fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {
+    wgpu::VertexBufferLayout {
+        array_stride: (VERTEX_FLOATS * 4) as u64,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &VERTEX_ATTRIBUTES,
+    }
+}
+
 /// How lightmaps are stored on the GPU.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LightmapFormat {
@@ -196,10 +209,10 @@ pub struct SceneRenderer {
     meshes: Vec<GpuMesh>,
     /// Meshes drawn with a lightmap.
     pub lightmapped: usize,
-    material_layout: wgpu::BindGroupLayout,
-    frame_layout: wgpu::BindGroupLayout,
+    pub(crate) material_layout: wgpu::BindGroupLayout,
+    pub(crate) frame_layout: wgpu::BindGroupLayout,
     frame_buffer: wgpu::Buffer,
-    frame_group: wgpu::BindGroup,
+    pub(crate) frame_group: wgpu::BindGroup,
     irradiance: Sh9,
     ggx_mips: u32,
     has_env: bool,
@@ -317,7 +330,7 @@ impl PathPipelines {
 }
 
 /// The WGSL prelude of every scene shader: the normal encoding, the packing and the shading.
-fn prelude(normals: NormalEncoding) -> String {
+pub(crate) fn prelude(normals: NormalEncoding) -> String {
     format!("const OCT: bool = {};\n{PACK_WGSL}\n{SHADE_WGSL}\n", normals == NormalEncoding::Oct)
 }
 
@@ -677,11 +690,7 @@ impl SceneRenderer {
                 bind_group_layouts: &[Some(&self.frame_layout), Some(&self.material_layout)],
                 immediate_size: 0,
             });
-            let vbl = wgpu::VertexBufferLayout {
-                array_stride: (VERTEX_FLOATS * 4) as u64,
-                step_mode: wgpu::VertexStepMode::Vertex,
-                attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2, 4 => Float32x2],
-            };
+            let vbl = vertex_layout();
             let depth = |compare, write| wgpu::DepthStencilState {
                 format: wgpu::TextureFormat::Depth32Float,
                 depth_write_enabled: Some(write),
@@ -859,46 +868,45 @@ impl SceneRenderer {
                     dst_factor: wgpu::BlendFactor::One,
                     operation: wgpu::BlendOperation::Add,
                 };
-                let pipeline = [Some(wgpu::Face::Back), None].map(|cull_mode| dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                    label: Some("scene coverage pipeline"),
-                    layout: Some(&layout),
-                    vertex: wgpu::VertexState {
-                        module: &module,
-                        entry_point: Some("vs_mesh"),
-                        compilation_options: Default::default(),
-                        buffers: &[Some(wgpu::VertexBufferLayout {
-                            array_stride: (VERTEX_FLOATS * 4) as u64,
-                            step_mode: wgpu::VertexStepMode::Vertex,
-                            attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2, 4 => Float32x2],
-                        })],
-                    },
-                    primitive: wgpu::PrimitiveState { cull_mode, ..Default::default() },
-                    depth_stencil: Some(wgpu::DepthStencilState {
-                        format: wgpu::TextureFormat::Depth32Float,
-                        depth_write_enabled: Some(write),
-                        depth_compare: Some(compare),
-                        stencil: Default::default(),
-                        bias: Default::default(),
-                    }),
-                    multisample: Default::default(),
-                    fragment: Some(wgpu::FragmentState {
-                        module: &module,
-                        entry_point: Some("fs_count"),
-                        compilation_options: Default::default(),
-                        targets: &[Some(wgpu::ColorTargetState {
-                            format: fmt,
-                            blend: Some(wgpu::BlendState { color: add, alpha: add }),
-                            write_mask: wgpu::ColorWrites::ALL,
-                        })],
-                    }),
-                    multiview_mask: None,
-                    cache: None,
-                }));
+                let pipeline = [Some(wgpu::Face::Back), None].map(|cull_mode| {
+                    dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                        label: Some("scene coverage pipeline"),
+                        layout: Some(&layout),
+                        vertex: wgpu::VertexState {
+                            module: &module,
+                            entry_point: Some("vs_mesh"),
+                            compilation_options: Default::default(),
+                            buffers: &[Some(vertex_layout())],
+                        },
+                        primitive: wgpu::PrimitiveState { cull_mode, ..Default::default() },
+                        depth_stencil: Some(wgpu::DepthStencilState {
+                            format: wgpu::TextureFormat::Depth32Float,
+                            depth_write_enabled: Some(write),
+                            depth_compare: Some(compare),
+                            stencil: Default::default(),
+                            bias: Default::default(),
+                        }),
+                        multisample: Default::default(),
+                        fragment: Some(wgpu::FragmentState {
+                            module: &module,
+                            entry_point: Some("fs_count"),
+                            compilation_options: Default::default(),
+                            targets: &[Some(wgpu::ColorTargetState {
+                                format: fmt,
+                                blend: Some(wgpu::BlendState { color: add, alpha: add }),
+                                write_mask: wgpu::ColorWrites::ALL,
+                            })],
+                        }),
+                        multiview_mask: None,
+                        cache: None,
+                    })
+                });
                 let target = target_2d(gpu, "scene coverage counts", w, h, fmt, wgpu::TextureUsages::COPY_SRC)?;
                 let tv = target.create_view(&Default::default());
                 let depth = depth_texture(gpu, w, h, false, false)?;
                 let dv = depth.create_view(&Default::default());
-                let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scene coverage") });
+                let mut enc =
+                    dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scene coverage") });
                 {
                     let depth = Some(depth_attachment(&dv, wgpu::StoreOp::Discard));
                     let mut pass = begin_pass(&mut enc, "scene coverage pass", &[clear_to(&tv)], depth);
@@ -921,7 +929,7 @@ impl SceneRenderer {
         Ok(super::Coverage { width: w, height: h, covered, fragments, rasterized })
     }
 
-    fn write_frame(&self, gpu: &Gpu, frame: &SceneFrame<'_>, w: u32, h: u32) {
+    pub(crate) fn write_frame(&self, gpu: &Gpu, frame: &SceneFrame<'_>, w: u32, h: u32) {
         let SceneFrame { view, lights, points, tonemap, exposure } = *frame;
         let aspect = w as f32 / h as f32;
         let proj = view.projection(aspect);
@@ -962,7 +970,7 @@ impl SceneRenderer {
 
     /// Draws every mesh with `pipelines[0]` (back faces culled) or, for
     /// double-sided materials, `pipelines[1]`.
-    fn draw_meshes<'a>(&'a self, pass: &mut wgpu::RenderPass<'a>, pipelines: &'a [wgpu::RenderPipeline; 2]) {
+    pub(crate) fn draw_meshes<'a>(&'a self, pass: &mut wgpu::RenderPass<'a>, pipelines: &'a [wgpu::RenderPipeline; 2]) {
         pass.set_bind_group(0, &self.frame_group, &[]);
         let mut current = usize::MAX;
         for m in &self.meshes {
@@ -1149,7 +1157,13 @@ impl FrameTargets {
     }
 }
 
-fn depth_texture(gpu: &Gpu, w: u32, h: u32, sampled: bool, transient: bool) -> Result<wgpu::Texture, GpuError> {
+pub(crate) fn depth_texture(
+    gpu: &Gpu,
+    w: u32,
+    h: u32,
+    sampled: bool,
+    transient: bool,
+) -> Result<wgpu::Texture, GpuError> {
     let usage = if sampled {
         wgpu::TextureUsages::TEXTURE_BINDING
     } else if transient {
@@ -1160,7 +1174,10 @@ fn depth_texture(gpu: &Gpu, w: u32, h: u32, sampled: bool, transient: bool) -> R
     target_2d(gpu, "scene depth buffer", w, h, wgpu::TextureFormat::Depth32Float, usage)
 }
 
-fn depth_attachment(view: &wgpu::TextureView, store: wgpu::StoreOp) -> wgpu::RenderPassDepthStencilAttachment<'_> {
+pub(crate) fn depth_attachment(
+    view: &wgpu::TextureView,
+    store: wgpu::StoreOp,
+) -> wgpu::RenderPassDepthStencilAttachment<'_> {
     wgpu::RenderPassDepthStencilAttachment {
         view,
         depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store }),

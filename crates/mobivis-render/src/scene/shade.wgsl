@@ -175,6 +175,20 @@ fn view_ray_world(p: vec2<f32>) -> vec3<f32> {
     return normalize((frame.inv_view * vec4<f32>(dir_view, 0.0)).xyz);
 }
 
+// View-space position from the linear depth (distance along −z): the view
+// ray through the pixel scaled by similar triangles.
+fn view_pos_linear(p: vec2<f32>, depth: f32) -> vec3<f32> {
+    let ndc = vec2<f32>(p.x / frame.viewport.x * 2.0 - 1.0, 1.0 - p.y / frame.viewport.y * 2.0);
+    return vec3<f32>(ndc.x * frame.viewport.z * frame.viewport.w, ndc.y * frame.viewport.z, -1.0) * depth;
+}
+
+// View-space position from a hardware depth value through the inverse projection.
+fn view_pos_hw(p: vec2<f32>, d: f32) -> vec3<f32> {
+    let ndc = vec2<f32>(p.x / frame.viewport.x * 2.0 - 1.0, 1.0 - p.y / frame.viewport.y * 2.0);
+    let h = frame.inv_proj * vec4<f32>(ndc, d, 1.0);
+    return h.xyz / h.w;
+}
+
 fn background(p: vec2<f32>) -> vec3<f32> {
     if (frame.params.z > 0.5) {
         return textureSampleLevel(env_ggx, env_sampler, view_ray_world(p), 0.0).rgb;
