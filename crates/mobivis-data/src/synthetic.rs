@@ -221,9 +221,43 @@ pub fn material_spheres() -> crate::mesh::Scene {
     Scene { meshes, materials, textures: Vec::new() }
 }
 
+/// The inside corner of three 4 × 4 squares meeting at the origin (the
+/// floor y = 0 and the walls x = 0 and z = 0, facing into the corner): the
+/// closed-form scene of ambient occlusion (¼ of the hemisphere open at the
+/// corner, ½ along an edge, all of it far from the walls).
+pub fn inside_corner() -> crate::mesh::Scene {
+    use crate::mesh::{Mesh, Scene};
+    let quad = |name: &str, p: [Vec3; 4], n: Vec3| {
+        let mut m = Mesh::new(name, p.to_vec(), vec![0, 1, 2, 0, 2, 3]);
+        m.normals = vec![n; 4];
+        m
+    };
+    let s = 4.0;
+    Scene {
+        meshes: vec![
+            quad("floor", [Vec3::ZERO, Vec3::new(0.0, 0.0, s), Vec3::new(s, 0.0, s), Vec3::new(s, 0.0, 0.0)], Vec3::Y),
+            quad("wall x", [Vec3::ZERO, Vec3::new(0.0, s, 0.0), Vec3::new(0.0, s, s), Vec3::new(0.0, 0.0, s)], Vec3::X),
+            quad("wall z", [Vec3::ZERO, Vec3::new(s, 0.0, 0.0), Vec3::new(s, s, 0.0), Vec3::new(0.0, s, 0.0)], Vec3::Z),
+        ],
+        ..Default::default()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_corner_faces_into_itself() {
+        let c = inside_corner();
+        for m in &c.meshes {
+            let t = &m.indices;
+            let (a, b, d) = (m.positions[t[0] as usize], m.positions[t[1] as usize], m.positions[t[2] as usize]);
+            let n = (b - a).cross(d - a).normalize();
+            assert!((n - m.normals[0]).length() < 1e-6, "{}: winding {n} vs normal {}", m.name, m.normals[0]);
+            assert!(n.dot(Vec3::splat(1.0)) > 0.0, "{} faces the corner's open side", m.name);
+        }
+    }
 
     #[test]
     fn shepp_logan_has_expected_levels() {

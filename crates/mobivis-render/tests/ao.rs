@@ -92,11 +92,7 @@ fn error_of(gpu: &Gpu, scene: &SceneRenderer, view: &SceneView, s: &AoSettings, 
 }
 
 fn corner_scene() -> (Scene, SceneView) {
-    let scene = scene_of(vec![
-        square(Vec3::new(2.0, 0.0, 2.0), Vec3::Y, 2.0),
-        square(Vec3::new(0.0, 2.0, 2.0), Vec3::X, 2.0),
-        square(Vec3::new(2.0, 2.0, 0.0), Vec3::Z, 2.0),
-    ]);
+    let scene = mobivis_data::synthetic::inside_corner();
     let view = SceneView {
         eye: Vec3::new(3.2, 2.6, 3.2),
         target: Vec3::new(0.4, 0.3, 0.4),
@@ -300,4 +296,74 @@ fn settings_reject_out_of_range_values() {
     assert!(AoSettings { radius: f32::NAN, ..s }.validate().unwrap_err().contains("--radius"));
     assert!(AoSettings { blur_radius: 0, ..s }.validate().is_err());
     assert!(AoSettings { normals: AoNormals::Rgb, ..s }.validate().is_ok());
+}
+
+#[test]
+fn progressive_ao_drops_the_history_where_a_move_uncovers_the_floor() {
+    // A floating box in front of the foot of a wall; the camera slides
+    // sideways after 8 still frames. The dark floor-wall edge the box hid
+    // must not inherit the box's open front face (depth-based rejection):
+    // there the error stays that of a fresh frame.
+    let Some(gpu) = test_gpu() else { return };
+    let mut meshes = vec![square(Vec3::ZERO, Vec3::Y, 5.0), square(Vec3::new(0.0, 2.5, -1.0), Vec3::Z, 2.5)];
+    for (c, n) in [
+        (Vec3::new(0.0, 1.3, 0.5), Vec3::Y),
+        (Vec3::new(0.0, 0.3, 0.5), -Vec3::Y),
+        (Vec3::new(0.5, 0.8, 0.5), Vec3::X),
+        (Vec3::new(-0.5, 0.8, 0.5), -Vec3::X),
+        (Vec3::new(0.0, 0.8, 1.0), Vec3::Z),
+        (Vec3::new(0.0, 0.8, 0.0), -Vec3::Z),
+    ] {
+        meshes.push(square(c, n, 0.5));
+    }
+    let scene = scene_of(meshes);
+    let renderer = SceneRenderer::new(&gpu, &scene, None).unwrap();
+    let a = SceneView {
+        eye: Vec3::new(0.0, 0.9, 4.0),
+        target: Vec3::new(0.0, 0.4, -1.0),
+        up: Vec3::Y,
+        fov_y_deg: 55.0,
+        near: 0.1,
+        far: 30.0,
+    };
+    let b = SceneView { eye: Vec3::new(2.2, 0.9, 3.4), ..a };
+    let radius = 0.6;
+    let s = AoSettings::progressive(AoAlgorithm::Gtao, radius, 8);
+    let ao = AoRenderer::new(&gpu, &renderer, &s, &kernels_for(&s)).unwrap();
+    for _ in 0..8 {
+        ao.render(&gpu, &renderer, &a, W, H).unwrap();
+    }
+    let moved = ao.render(&gpu, &renderer, &b, W, H).unwrap();
+    let fresh = render(&gpu, &renderer, &b, &AoSettings { progressive: 0, ..s });
+    let r = reference(&scene, &b, radius);
+    // The floor and wall pixels of view b that view a could not see.
+    let bvh = mobivis_bake::lightmap::scene_bvh(&scene);
+    let inv = (b.projection(W as f32 / H as f32) * b.view_matrix()).inverse();
+    let mut uncovered = Vec::new();
+    for i in 0..W * H {
+        let (x, y) = (i % W, i / W);
+        let ndc = Vec2::new((x as f32 + 0.5) / W as f32 * 2.0 - 1.0, 1.0 - (y as f32 + 0.5) / H as f32 * 2.0);
+        let far = inv * glam::Vec4::new(ndc.x, ndc.y, 1.0, 1.0);
+        let d = (far.truncate() / far.w - b.eye).normalize();
+        let Some(hit) = bvh.nearest(b.eye, d, f32::INFINITY) else { continue };
+        let p = b.eye + d * hit.t;
+        let to_a = a.eye - p;
+        let background = p.y.abs() < 1e-3 || (p.z + 1.0).abs() < 1e-3;
+        if background && bvh.occluded(p + to_a.normalize() * 1e-3, to_a.normalize(), to_a.length()) {
+            uncovered.push(i as usize);
+        }
+    }
+    assert!(uncovered.len() > 100, "the move uncovers the wall's foot ({} pixels)", uncovered.len());
+    let mae = |img: &[f32]| {
+        uncovered.iter().map(|&i| (img[i] - r[i].unwrap_or(1.0)).abs() as f64).sum::<f64>() / uncovered.len() as f64
+    };
+    let (m, f) = (mae(&moved), mae(&fresh));
+    println!("uncovered ({} pixels): MAE after the move {m:.4}, fresh frame {f:.4}", uncovered.len());
+    // Without the rejection this measured 0.084 against 0.054.
+    assert!(m <= f + 0.01, "ghosting: {m:.4} against a fresh frame's {f:.4}");
+    let (em, ef) = (access_error(&moved, &r), access_error(&fresh, &r));
+    // Screen-space AO depends on the view, so after a move this large the
+    // kept history carries view a's estimate: printed, not asserted (the
+    // gain through a small move is asserted above).
+    println!("whole frame: MSE after the move {:.5}, fresh frame {:.5}", em.mse, ef.mse);
 }

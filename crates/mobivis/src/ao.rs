@@ -21,7 +21,8 @@ use crate::view::parse_size;
 /// The model and the view, shared by `render ao` and `bench ao`.
 #[derive(Debug, Clone, clap::Args)]
 pub(crate) struct AoModelArgs {
-    /// The model: glTF (.gltf/.glb), OBJ, PLY (.ply, .ply.gz), OFF, Bézier patches (.bez), or builtin:spheres.
+    /// The model: glTF (.gltf/.glb), OBJ, PLY (.ply, .ply.gz), OFF, Bézier patches (.bez), builtin:spheres, or
+    /// builtin:corner (three planes meeting: the closed-form scene of AO).
     pub(crate) model: String,
     /// Camera: azimuth and elevation in degrees, and distance as a multiple of the distance that fits the model.
     #[arg(long, value_name = "AZ,EL[,DIST]", default_value = "35,25,1.1")]

@@ -19,10 +19,13 @@ use crate::view::{parse_list, parse_size};
 /// The model name that selects the built-in scene.
 pub(crate) const BUILTIN_SPHERES: &str = "builtin:spheres";
 
+/// The model name of the inside corner of three planes (the closed-form AO scene).
+pub(crate) const BUILTIN_CORNER: &str = "builtin:corner";
+
 /// What every scene command shares.
 #[derive(Debug, Clone, clap::Args)]
 pub(crate) struct SceneArgs {
-    /// The model: glTF (.gltf/.glb), OBJ, PLY (.ply, .ply.gz), OFF, Bézier patches (.bez), or builtin:spheres.
+    /// The model: glTF (.gltf/.glb), OBJ, PLY (.ply, .ply.gz), OFF, Bézier patches (.bez), builtin:spheres or builtin:corner.
     pub(crate) model: String,
     /// A folder written by `mobivis bake env` (default: the procedural sky, baked small on the fly).
     #[arg(long, value_name = "BAKED_ENV_DIR")]
@@ -92,6 +95,9 @@ pub(crate) fn load_model(a: &SceneArgs) -> Result<Scene> {
 pub(crate) fn load_model_file(model: &str, subdivisions: u32, up: &str) -> Result<Scene> {
     if model == BUILTIN_SPHERES {
         return Ok(mobivis_data::synthetic::material_spheres());
+    }
+    if model == BUILTIN_CORNER {
+        return Ok(mobivis_data::synthetic::inside_corner());
     }
     if !(1..=256).contains(&subdivisions) {
         return Err(bad(format!("--subdivisions {}: expected 1 to 256", subdivisions)));
@@ -285,7 +291,7 @@ pub(crate) fn run_render(a: &RenderSceneArgs) -> Result<()> {
 /// A hint when the model does not exist and looks like a built-in name.
 pub(crate) fn model_hint(model: &str) -> Option<String> {
     (!Path::new(model).exists() && !model.contains('.'))
-        .then(|| format!("{model}: no such file (the built-in model is {BUILTIN_SPHERES})"))
+        .then(|| format!("{model}: no such file (the built-in models are {BUILTIN_SPHERES} and {BUILTIN_CORNER})"))
 }
 
 /// Options of `mobivis bench scene`.

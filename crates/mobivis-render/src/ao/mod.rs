@@ -891,9 +891,11 @@ impl AoRenderer {
 /// Floats in the AO uniform (see `AoU` in `ao.wgsl`).
 const UNIFORM_FLOATS: usize = 16 + 16 + MAX_KERNEL * 8;
 
-/// Alchemy's intensity σ, fit so that the foot of a wall gives ½ (its
-/// estimator is an obscurance, not a visibility: σ scales it).
-pub const ALCHEMY_SIGMA: f32 = 0.35;
+/// Alchemy's intensity σ (its estimator is an obscurance, not a
+/// visibility: σ scales it onto the reference's ambient access), fit on the
+/// inside corner of three planes, whose reference is checked against the
+/// closed forms: 34.4 dB there at σ = 0.7 (22.0 dB at 0.35, 23.6 dB at 1).
+pub const ALCHEMY_SIGMA: f32 = 0.7;
 
 /// Relative depth difference the filters, the upsampling and the history
 /// rejection treat as one surface.
