@@ -1,9 +1,11 @@
 //! # mobivis-render — real-time passes
 //!
 //! Passes are plain structs that own their pipelines and record into a
-//! command encoder inside a function scope. For now: the volume ray caster
-//! on 3D textures ([`volume::VolumeRaycaster`]) and the GPU twin of a
-//! volume ([`volume::VolumeTexture`]). [`frame`] tells the story of a frame.
+//! command encoder inside a function scope: the volume ray caster on 3D
+//! textures ([`volume::VolumeRaycaster`]) and the GPU twin of a volume
+//! ([`volume::VolumeTexture`]); the environment prefilter ([`env`]); the
+//! mesh renderer ([`scene`]); screen-space ambient occlusion ([`ao`]).
+//! [`frame`] tells the story of a frame.
 //!
 //! Contract: every pass asks the [`mobivis_gpu::Tier`] what it may use,
 //! never the adapter; each has a fragment-shader path that fits
