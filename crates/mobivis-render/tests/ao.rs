@@ -7,8 +7,10 @@
 //! - a plane is open: mean error ≤ 0.015 and no pixel under 0.85 (GTAO's two
 //!   slices per pixel scatter around 1 before the filter: 0.90 measured);
 //! - an inside corner of three planes: mean absolute error ≤ 0.09 against the
-//!   reference (0.045–0.082 measured at 128², lavapipe);
-//! - the Stanford bunny: PSNR ≥ 21 dB against the reference (22.2–27.5 measured);
+//!   reference (0.019–0.082 measured at 128², lavapipe), and the closed forms
+//!   (1 far from the walls, ½ at the foot of one, ¼ in the corner) within
+//!   the per-algorithm tolerances the test states;
+//! - the Stanford bunny: PSNR ≥ 21 dB against the reference (22.2–29.0 measured);
 //! - similar triangles, the inverse projection and stored positions give
 //!   the same AO; the filters lower the error, the separable bilateral
 //!   filter stays ≥ 30 dB from the full one (50–62 measured); progressive AO
@@ -26,6 +28,10 @@ use mobivis_render::ao::{
     AoAlgorithm, AoBlur, AoDepth, AoKernel, AoKernels, AoNormals, AoRenderer, AoResolution, AoSettings, Reconstruction,
 };
 use mobivis_render::scene::{SceneRenderer, SceneView};
+
+#[path = "support/data.rs"]
+mod data;
+use data::data_dir;
 
 const W: u32 = 128;
 const H: u32 = 128;
@@ -149,8 +155,44 @@ fn an_inside_corner_matches_the_closed_form_reference() {
                 save_failure(&format!("ao-corner-{algo}"), &img, &r);
             }
             assert!(e.mae <= 0.09, "{s}: MAE {:.4} against the reference", e.mae);
+            // The closed forms themselves at three floor points (3 × 3
+            // pixel means): open far from the walls (1), half open at the
+            // foot of one wall (½), a quarter open in the corner (¼; the
+            // reference reads 0.53 and 0.30 there, the pixels reaching a
+            // little away from the walls). Screen-space AO is lighter in
+            // creases; how much is stated per algorithm, from measurement:
+            // Crytek, without normals, up to 0.54 off in the corner, HBAO
+            // (its 1 − r²/R² attenuation) 0.42, the others ≤ 0.18.
+            let tol = match algo {
+                AoAlgorithm::Crytek => 0.6,
+                AoAlgorithm::Hbao => 0.45,
+                _ => 0.2,
+            };
+            let far = at(&img, &view, Vec3::new(2.5, 0.0, 2.5));
+            let edge = at(&img, &view, Vec3::new(0.03, 0.0, 2.0));
+            let corner = at(&img, &view, Vec3::new(0.05, 0.0, 0.05));
+            println!("  far {far:.3} (1), edge {edge:.3} (½), corner {corner:.3} (¼)");
+            assert!((far - 1.0).abs() <= 0.05, "{s}: {far:.3} far from the walls");
+            assert!((edge - 0.5).abs() <= tol, "{s}: {edge:.3} at the foot of a wall (½)");
+            assert!((corner - 0.25).abs() <= tol, "{s}: {corner:.3} in the corner (¼)");
+            assert!(edge < 0.85 && corner <= edge + 0.05, "{s}: the corner is darker than the edge");
         }
     }
+}
+
+/// The mean access over the 3 × 3 pixels around the projection of `p`.
+fn at(img: &[f32], view: &SceneView, p: Vec3) -> f32 {
+    let clip = view.projection(W as f32 / H as f32) * view.view_matrix() * p.extend(1.0);
+    let ndc = clip.truncate() / clip.w;
+    let (x, y) = (((ndc.x * 0.5 + 0.5) * W as f32) as i64, ((0.5 - ndc.y * 0.5) * H as f32) as i64);
+    let mut sum = 0.0;
+    for dy in -1..=1 {
+        for dx in -1..=1 {
+            let (u, v) = ((x + dx).clamp(0, W as i64 - 1), (y + dy).clamp(0, H as i64 - 1));
+            sum += img[(v * W as i64 + u) as usize];
+        }
+    }
+    sum / 9.0
 }
 
 #[test]
@@ -208,20 +250,6 @@ fn similar_triangles_match_the_inverse_projection() {
         assert!(ab <= 0.01, "{algo}: similar vs inverse: {:.2} % of pixels differ by over 2 levels", ab * 100.0);
         assert!(ac <= 0.05, "{algo}: similar vs stored positions: {:.2} % of pixels differ", ac * 100.0);
     }
-}
-
-fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("MOBIVIS_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
-    if dir.join("meshes").is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("MOBIVIS_DATA not found at {} (required when CI=true)", dir.display());
-    }
-    println!("skipped the real mesh: MOBIVIS_DATA not found");
-    None
 }
 
 #[test]

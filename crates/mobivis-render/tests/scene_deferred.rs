@@ -15,22 +15,12 @@ use mobivis_render::scene::{
     DirectionalLight, SceneEnvironment, SceneFrame, SceneRenderer, SceneView, ShadingPath, ToneMap,
 };
 
+#[path = "support/data.rs"]
+mod data;
+use data::data_dir;
+
 const W: u32 = 192;
 const H: u32 = 144;
-
-fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("MOBIVIS_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
-    if dir.join("meshes").is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("MOBIVIS_DATA not found at {} (required when CI=true)", dir.display());
-    }
-    println!("skipped real models: MOBIVIS_DATA not found");
-    None
-}
 
 /// The procedural sky, baked small on the CPU (GGX 32², 5 mips; DFG 32²).
 fn environment() -> SceneEnvironment {

@@ -32,7 +32,7 @@ use glam::{Mat4, Vec2, Vec3};
 use mobivis_gpu::{Gpu, GpuError, OffscreenTarget, wgpu};
 
 use crate::fullscreen::{fullscreen_pipeline, texture_entry_unfilterable, uniform_entry};
-use crate::scene::renderer::{depth_attachment, depth_texture, vertex_layout};
+use crate::scene::renderer::{depth_attachment, depth_texture, mesh_pipelines};
 use crate::scene::{SceneFrame, SceneRenderer, SceneView, ToneMap, begin_pass, clear_to, fullscreen, target_2d};
 
 const AO_WGSL: &str = include_str!("ao.wgsl");
@@ -246,12 +246,22 @@ impl AoSettings {
         }
     }
 
-    /// [`Self::optimized`] with progressive AO: `frames` frames of the
-    /// rotating kernel accumulated at full resolution (a still camera
-    /// converges to `frames × samples` samples, and the pixel each AO texel
-    /// reads cycles through its block), so the filter can be narrower.
+    /// [`Self::optimized`] with progressive AO: `frames` frames accumulated
+    /// at full resolution (a still camera converges to `frames × samples`
+    /// samples, and the pixel each AO texel reads cycles through its block),
+    /// so the filter can be narrower (radius 1; 2 for Alchemy, whose 1/|v|
+    /// estimator is the noisiest). The kernel changes every frame: fresh
+    /// per-pixel random points, which once accumulated measured closer to
+    /// the ray-traced reference than the rotated Poisson set on the dragon
+    /// and the 2CylinderEngine (`--kernel poisson` turns that set by the
+    /// golden angle each frame instead).
     pub fn progressive(algorithm: AoAlgorithm, radius: f32, frames: u32) -> Self {
-        AoSettings { progressive: frames, blur_radius: 1, ..Self::optimized(algorithm, radius) }
+        AoSettings {
+            progressive: frames,
+            kernel: AoKernel::Random,
+            blur_radius: if algorithm == AoAlgorithm::Alchemy { 2 } else { 1 },
+            ..Self::optimized(algorithm, radius)
+        }
     }
 
     /// The filter radius of each resolution: the naive full-resolution
@@ -573,35 +583,15 @@ impl AoRenderer {
             if let Some(f) = depth_format {
                 targets.push(Some(f.into()));
             }
-            let input = [Some(wgpu::Face::Back), None].map(|cull_mode| {
-                dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                    label: Some("ao input pipeline"),
-                    layout: Some(&pl),
-                    vertex: wgpu::VertexState {
-                        module: &module,
-                        entry_point: Some("vs_mesh"),
-                        compilation_options: Default::default(),
-                        buffers: &[Some(vertex_layout())],
-                    },
-                    primitive: wgpu::PrimitiveState { cull_mode, ..Default::default() },
-                    depth_stencil: Some(wgpu::DepthStencilState {
-                        format: wgpu::TextureFormat::Depth32Float,
-                        depth_write_enabled: Some(true),
-                        depth_compare: Some(wgpu::CompareFunction::Less),
-                        stencil: Default::default(),
-                        bias: Default::default(),
-                    }),
-                    multisample: Default::default(),
-                    fragment: Some(wgpu::FragmentState {
-                        module: &module,
-                        entry_point: Some("fs_ao_input"),
-                        compilation_options: Default::default(),
-                        targets: &targets,
-                    }),
-                    multiview_mask: None,
-                    cache: None,
-                })
-            });
+            let input = mesh_pipelines(
+                dev,
+                "ao input pipeline",
+                &pl,
+                &module,
+                "fs_ao_input",
+                &targets,
+                (wgpu::CompareFunction::Less, true),
+            );
             let unfilterable = |b| texture_entry_unfilterable(b, wgpu::TextureViewDimension::D2);
             let layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("ao pass layout"),

@@ -29,6 +29,50 @@ const VERTEX_FLOATS: usize = 14;
 const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 5] =
     wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2, 4 => Float32x2];
 
+/// The two pipelines of a mesh pass — back faces culled (index 0) and
+/// double-sided (1) — running `vs_mesh` and `fs_entry` of `module` with a
+/// Depth32Float test `depth` = (compare, write depth).
+pub(crate) fn mesh_pipelines(
+    dev: &wgpu::Device,
+    label: &str,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    fs_entry: &str,
+    targets: &[Option<wgpu::ColorTargetState>],
+    depth: (wgpu::CompareFunction, bool),
+) -> [wgpu::RenderPipeline; 2] {
+    let (compare, write) = depth;
+    [Some(wgpu::Face::Back), None].map(|cull_mode| {
+        dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some(label),
+            layout: Some(layout),
+            vertex: wgpu::VertexState {
+                module,
+                entry_point: Some("vs_mesh"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout())],
+            },
+            primitive: wgpu::PrimitiveState { cull_mode, ..Default::default() },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: wgpu::TextureFormat::Depth32Float,
+                depth_write_enabled: Some(write),
+                depth_compare: Some(compare),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module,
+                entry_point: Some(fs_entry),
+                compilation_options: Default::default(),
+                targets,
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
+    })
+}
+
 /// The layout of the scene's vertex buffers.
 pub(crate) fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {
     wgpu::VertexBufferLayout {
@@ -690,7 +734,6 @@ impl SceneRenderer {
                 bind_group_layouts: &[Some(&self.frame_layout), Some(&self.material_layout)],
                 immediate_size: 0,
             });
-            let vbl = vertex_layout();
             let depth = |compare, write| wgpu::DepthStencilState {
                 format: wgpu::TextureFormat::Depth32Float,
                 depth_write_enabled: Some(write),
@@ -708,29 +751,9 @@ impl SceneRenderer {
             };
             let fs = if path == ShadingPath::Forward { "fs_forward" } else { "fs_store" };
             // Back faces of single-sided materials are culled (index 0); double-sided ones are not (1).
-            let first = [Some(wgpu::Face::Back), None].map(|cull_mode| {
-                dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                    label: Some(&format!("scene {path} mesh pipeline")),
-                    layout: Some(&layout),
-                    vertex: wgpu::VertexState {
-                        module: &module,
-                        entry_point: Some("vs_mesh"),
-                        compilation_options: Default::default(),
-                        buffers: &[Some(vbl.clone())],
-                    },
-                    primitive: wgpu::PrimitiveState { cull_mode, ..Default::default() },
-                    depth_stencil: Some(depth(wgpu::CompareFunction::Less, true)),
-                    multisample: Default::default(),
-                    fragment: Some(wgpu::FragmentState {
-                        module: &module,
-                        entry_point: Some(fs),
-                        compilation_options: Default::default(),
-                        targets: &color_targets,
-                    }),
-                    multiview_mask: None,
-                    cache: None,
-                })
-            });
+            let label = format!("scene {path} mesh pipeline");
+            let first =
+                mesh_pipelines(dev, &label, &layout, &module, fs, &color_targets, (wgpu::CompareFunction::Less, true));
             let background = (path == ShadingPath::Forward).then(|| {
                 let bl = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                     label: Some("scene background layout"),
@@ -868,39 +891,20 @@ impl SceneRenderer {
                     dst_factor: wgpu::BlendFactor::One,
                     operation: wgpu::BlendOperation::Add,
                 };
-                let pipeline = [Some(wgpu::Face::Back), None].map(|cull_mode| {
-                    dev.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                        label: Some("scene coverage pipeline"),
-                        layout: Some(&layout),
-                        vertex: wgpu::VertexState {
-                            module: &module,
-                            entry_point: Some("vs_mesh"),
-                            compilation_options: Default::default(),
-                            buffers: &[Some(vertex_layout())],
-                        },
-                        primitive: wgpu::PrimitiveState { cull_mode, ..Default::default() },
-                        depth_stencil: Some(wgpu::DepthStencilState {
-                            format: wgpu::TextureFormat::Depth32Float,
-                            depth_write_enabled: Some(write),
-                            depth_compare: Some(compare),
-                            stencil: Default::default(),
-                            bias: Default::default(),
-                        }),
-                        multisample: Default::default(),
-                        fragment: Some(wgpu::FragmentState {
-                            module: &module,
-                            entry_point: Some("fs_count"),
-                            compilation_options: Default::default(),
-                            targets: &[Some(wgpu::ColorTargetState {
-                                format: fmt,
-                                blend: Some(wgpu::BlendState { color: add, alpha: add }),
-                                write_mask: wgpu::ColorWrites::ALL,
-                            })],
-                        }),
-                        multiview_mask: None,
-                        cache: None,
-                    })
-                });
+                let targets = [Some(wgpu::ColorTargetState {
+                    format: fmt,
+                    blend: Some(wgpu::BlendState { color: add, alpha: add }),
+                    write_mask: wgpu::ColorWrites::ALL,
+                })];
+                let pipeline = mesh_pipelines(
+                    dev,
+                    "scene coverage pipeline",
+                    &layout,
+                    &module,
+                    "fs_count",
+                    &targets,
+                    (compare, write),
+                );
                 let target = target_2d(gpu, "scene coverage counts", w, h, fmt, wgpu::TextureUsages::COPY_SRC)?;
                 let tv = target.create_view(&Default::default());
                 let depth = depth_texture(gpu, w, h, false, false)?;
