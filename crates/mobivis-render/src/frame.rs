@@ -82,7 +82,7 @@ pub fn render_volume_frame(
     let bind = caster.bind(gpu, vol, lut, settings)?;
     let mut timer = GpuTimer::new(gpu, 1);
     let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("volume frame") });
-    caster.record(&mut enc, target, &bind, &mut timer);
+    caster.record(&mut enc, target, vol, &bind, &mut timer)?;
     timer.resolve(&mut enc);
     let start = Instant::now();
     gpu.queue.submit([enc.finish()]);

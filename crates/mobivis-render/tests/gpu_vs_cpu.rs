@@ -1,12 +1,16 @@
-//! The GPU ray caster against the CPU reference, every mode, on the backend
-//! and tier chosen by `MOBIVIS_BACKEND` / `MOBIVIS_TIER`. A failing case
-//! writes actual / expected / diff PNGs under `target/test-failures/`.
+//! The GPU ray caster against the CPU reference, every mode, along the 3D
+//! texture path (where the tier has 3D textures) and the mosaic path, on the
+//! backend and tier chosen by `MOBIVIS_BACKEND` / `MOBIVIS_TIER`; the mosaic
+//! against the 3D texture (≥ 40 dB), its tile borders and its exact mode. A
+//! failing case writes actual / expected / diff PNGs under
+//! `target/test-failures/`.
 
 use mobivis_bake::metrics::{diff_image, max_diff_rgb8, psnr_rgb8};
 use mobivis_data::{
     Camera, Lighting, Orbit, RaycastSettings, RenderMode, TransferFunction, ViewAxis, Volume, synthetic,
 };
 use mobivis_gpu::{Gpu, OffscreenTarget, test_gpu};
+use mobivis_render::volume::VolumePath;
 use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame};
 
 const PSNR_MIN: f64 = 35.0;
@@ -42,12 +46,33 @@ fn save(name: &str, w: u32, h: u32, rgba: &[u8]) {
     let _ = image::save_buffer(dir.join(name), rgba, w, h, image::ExtendedColorType::Rgba8);
 }
 
-fn compare(gpu: &Gpu, caster: &VolumeRaycaster, name: &str, vol: &Volume, s: &RaycastSettings) -> f64 {
-    let tex = VolumeTexture::upload(gpu, vol).unwrap();
+/// Renders `vol` along `path` with `s`.
+fn render(gpu: &Gpu, caster: &VolumeRaycaster, vol: &Volume, s: &RaycastSettings, path: VolumePath) -> Vec<u8> {
+    let tex = VolumeTexture::upload_path(gpu, vol, path).unwrap();
     let lut = caster.lut_texture(gpu, &tex, s).unwrap();
     let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
     render_volume_frame(gpu, caster, &tex, &lut, s, &target).unwrap();
-    let got = target.read(gpu).unwrap();
+    target.read(gpu).unwrap()
+}
+
+/// The paths this tier has: the mosaic always, the 3D texture where it exists.
+fn paths(gpu: &Gpu) -> Vec<VolumePath> {
+    let mut v = vec![VolumePath::Mosaic];
+    if gpu.tier().has_3d_textures() {
+        v.insert(0, VolumePath::Texture3d);
+    }
+    v
+}
+
+fn compare(
+    gpu: &Gpu,
+    caster: &VolumeRaycaster,
+    name: &str,
+    vol: &Volume,
+    s: &RaycastSettings,
+    path: VolumePath,
+) -> f64 {
+    let got = render(gpu, caster, vol, s, path);
     let want = mobivis_bake::raycast::render(vol, s);
     let psnr = psnr_rgb8(&got, &want);
     eprintln!("{name}: PSNR {psnr:.1} dB, max diff {}", max_diff_rgb8(&got, &want));
@@ -59,24 +84,16 @@ fn compare(gpu: &Gpu, caster: &VolumeRaycaster, name: &str, vol: &Volume, s: &Ra
     psnr
 }
 
-/// The caster, or `None` under the `minimal` tier — where building it must
-/// fail with a message that points at the mosaic path.
+/// The caster (every tier has the mosaic path); under the `minimal` tier
+/// the 3D-texture path must refuse with a message pointing at the mosaic.
 fn caster(gpu: &Gpu) -> Option<VolumeRaycaster> {
-    match VolumeRaycaster::new(gpu) {
-        Ok(c) => {
-            assert!(gpu.tier().has_3d_textures());
-            Some(c)
-        }
-        Err(e) => {
-            assert!(!gpu.tier().has_3d_textures(), "caster failed under tier {}: {e}", gpu.tier());
-            assert!(e.to_string().contains("mosaic"), "{e}");
-            let vol = synthetic::sphere(4, 0.5, 1, 0);
-            let up = VolumeTexture::upload(gpu, &vol);
-            assert!(up.is_err_and(|e| e.to_string().contains("mosaic")));
-            eprintln!("tier {}: no 3D textures, caster refused as it should: {e}", gpu.tier());
-            None
-        }
+    let c = VolumeRaycaster::new(gpu).unwrap_or_else(|e| panic!("caster under tier {}: {e}", gpu.tier()));
+    if !gpu.tier().has_3d_textures() {
+        let vol = synthetic::sphere(4, 0.5, 1, 0);
+        let up = VolumeTexture::upload(gpu, &vol);
+        assert!(up.is_err_and(|e| e.to_string().contains("mosaic")));
     }
+    Some(c)
 }
 
 fn volumes() -> Vec<(&'static str, Volume)> {
@@ -97,9 +114,12 @@ fn every_mode_matches_the_cpu_reference_in_perspective() {
         let cam = Camera::orbit(vol.anatomical_axes(), vol.extent(), orbit, false, 1.0);
         for mode in RenderMode::ALL {
             let s = settings(&vol, mode, cam, 64, false);
-            let psnr = compare(&gpu, &caster, &format!("{vname}-{}-persp", mode.name()), &vol, &s);
-            worst = worst.min(psnr);
-            assert!(psnr >= PSNR_MIN, "{vname} {mode:?}: PSNR {psnr:.1} < {PSNR_MIN}");
+            for path in paths(&gpu) {
+                let name = format!("{vname}-{}-persp-{path:?}", mode.name());
+                let psnr = compare(&gpu, &caster, &name, &vol, &s, path);
+                worst = worst.min(psnr);
+                assert!(psnr >= PSNR_MIN, "{name}: PSNR {psnr:.1} < {PSNR_MIN}");
+            }
         }
     }
     eprintln!("worst PSNR {worst:.1} dB on {}", gpu.capabilities().backend);
@@ -114,8 +134,11 @@ fn every_mode_matches_orthographic_with_jitter() {
         let cam = Camera::orbit(vol.anatomical_axes(), vol.extent(), orbit, true, 1.0);
         for mode in RenderMode::ALL {
             let s = settings(&vol, mode, cam, 48, true);
-            let psnr = compare(&gpu, &caster, &format!("{vname}-{}-ortho-jitter", mode.name()), &vol, &s);
-            assert!(psnr >= PSNR_MIN, "{vname} {mode:?}: PSNR {psnr:.1} < {PSNR_MIN}");
+            for path in paths(&gpu) {
+                let name = format!("{vname}-{}-ortho-jitter-{path:?}", mode.name());
+                let psnr = compare(&gpu, &caster, &name, &vol, &s, path);
+                assert!(psnr >= PSNR_MIN, "{name}: PSNR {psnr:.1} < {PSNR_MIN}");
+            }
         }
     }
 }
@@ -132,11 +155,13 @@ fn exact_mip_equals_voxel_maximum_on_the_gpu() {
     s.width = d[ca];
     s.height = d[ra];
     s.step = vol.spacing()[view.axis()];
-    let tex = VolumeTexture::upload(&gpu, &vol).unwrap();
-    let lut = caster.lut_texture(&gpu, &tex, &s).unwrap();
-    let target = OffscreenTarget::new(&gpu, s.width, s.height, "exact").unwrap();
-    render_volume_frame(&gpu, &caster, &tex, &lut, &s, &target).unwrap();
-    let got = target.read(&gpu).unwrap();
+    for path in paths(&gpu) {
+        let got = render(&gpu, &caster, &vol, &s, path);
+        exact_mip_check(&vol, &got, d, ca, ra, path);
+    }
+}
+
+fn exact_mip_check(vol: &Volume, got: &[u8], d: [u32; 3], ca: usize, ra: usize, path: VolumePath) {
     // -y view: columns along +x, rows from z = dims.z - 1 down.
     let (lo, hi) = vol.range();
     let mut sq = 0.0f64;
@@ -149,7 +174,7 @@ fn exact_mip_equals_voxel_maximum_on_the_gpu() {
         }
     }
     let rms = (sq / (d[ca] * d[ra]) as f64).sqrt();
-    assert!(rms <= 1.0, "exact MIP RMS {rms:.3} > 1/255 of the window");
+    assert!(rms <= 1.0, "{path:?}: exact MIP RMS {rms:.3} > 1/255 of the window");
 }
 
 #[test]
@@ -159,7 +184,7 @@ fn textures_keep_sixteen_bits_where_filterable() {
         return;
     }
     let vol = synthetic::shepp_logan(8);
-    let tex = VolumeTexture::upload(&gpu, &vol).unwrap();
+    let tex = VolumeTexture::upload_path(&gpu, &vol, VolumePath::Auto).unwrap();
     let r16 = gpu.is_filterable(mobivis_gpu::wgpu::TextureFormat::R16Unorm);
     assert_eq!(tex.encoding.bits == 16, r16, "{:?}", tex.encoding);
     assert_eq!(tex.notes.is_empty(), r16, "a precision fallback must be stated: {:?}", tex.notes);
@@ -168,7 +193,7 @@ fn textures_keep_sixteen_bits_where_filterable() {
 #[test]
 fn mobile_tier_downsamples_volumes_beyond_256_and_says_so() {
     let Some(gpu) = test_gpu() else { return };
-    if caster(&gpu).is_none() {
+    if !gpu.tier().has_3d_textures() {
         return;
     }
     // 300 × 4 × 4: beyond the mobile limit along x only.
@@ -181,5 +206,112 @@ fn mobile_tier_downsamples_volumes_beyond_256_and_says_so() {
         assert_eq!(tex.dims, [150, 4, 4]);
         assert!(tex.notes.iter().any(|n| n.contains("downsampled 300×4×4 → 150×4×4")), "{:?}", tex.notes);
         assert!((tex.extent - vol.extent()).length() < 1e-4);
+    }
+}
+
+#[test]
+fn the_mosaic_matches_the_3d_texture() {
+    let Some(gpu) = test_gpu() else { return };
+    let Some(caster) = caster(&gpu) else { return };
+    if !gpu.tier().has_3d_textures() {
+        eprintln!("skipped: tier {} has no 3D textures to compare with", gpu.tier());
+        return;
+    }
+    let mut worst = f64::INFINITY;
+    for (vname, vol) in volumes() {
+        let orbit = Orbit { azimuth_deg: 120.0, elevation_deg: -25.0, distance: 1.0 };
+        let cam = Camera::orbit(vol.anatomical_axes(), vol.extent(), orbit, false, 1.0);
+        for mode in RenderMode::ALL {
+            let s = settings(&vol, mode, cam, 64, false);
+            let a = render(&gpu, &caster, &vol, &s, VolumePath::Texture3d);
+            let b = render(&gpu, &caster, &vol, &s, VolumePath::Mosaic);
+            let psnr = psnr_rgb8(&b, &a);
+            worst = worst.min(psnr);
+            if psnr < 40.0 {
+                save(&format!("{vname}-{}-mosaic.png", mode.name()), 64, 64, &b);
+                save(&format!("{vname}-{}-3d.png", mode.name()), 64, 64, &a);
+            }
+            assert!(psnr >= 40.0, "{vname} {mode:?}: mosaic vs 3D texture {psnr:.1} dB");
+        }
+    }
+    eprintln!("mosaic vs 3D texture: worst {worst:.1} dB");
+}
+
+#[test]
+fn mosaic_tiles_do_not_bleed_into_each_other() {
+    // Slices of distinct constant values side by side in the pages: any
+    // texel read from a neighbouring tile shows as a wrong value.
+    let Some(gpu) = test_gpu() else { return };
+    let Some(caster) = caster(&gpu) else { return };
+    let (w, h, d) = (5usize, 4usize, 24usize);
+    let voxels: Vec<u8> = (0..w * h * d).map(|i| ((i / (w * h)) * 10) as u8).collect();
+    let vol =
+        Volume::new([w as u32, h as u32, d as u32], glam::Vec3::ONE, mobivis_data::VoxelData::U8(voxels)).unwrap();
+    let tex = VolumeTexture::upload_path(&gpu, &vol, VolumePath::Mosaic).unwrap();
+    assert!(matches!(tex.layout, mobivis_render::volume::VolumeLayout::Mosaic(m) if m.tiles_x > 1), "{}", tex.choice);
+    for (az, el, ortho) in [(90.0, 0.0, true), (30.0, 40.0, false), (0.0, 89.0, true)] {
+        let orbit = Orbit { azimuth_deg: az, elevation_deg: el, distance: 1.0 };
+        let cam = Camera::orbit(vol.anatomical_axes(), vol.extent(), orbit, ortho, 1.0);
+        for mode in [RenderMode::Mip, RenderMode::MinIp, RenderMode::Average] {
+            let s = settings(&vol, mode, cam, 48, false);
+            let name = format!("bleed-{}-{az}-{el}", mode.name());
+            let psnr = compare(&gpu, &caster, &name, &vol, &s, VolumePath::Mosaic);
+            assert!(psnr >= 40.0, "{name}: {psnr:.1} dB against the CPU reference");
+        }
+    }
+}
+
+#[test]
+fn auto_takes_the_mosaic_beyond_the_3d_limit_and_says_why() {
+    let Some(gpu) = test_gpu() else { return };
+    let vol =
+        mobivis_data::Volume::new([300, 4, 4], glam::Vec3::ONE, mobivis_data::VoxelData::U8(vec![7; 4800])).unwrap();
+    let tex = VolumeTexture::upload_path(&gpu, &vol, VolumePath::Auto).unwrap();
+    if gpu.max_texture_3d() >= 300 {
+        assert!(tex.choice.starts_with("3d:"), "{}", tex.choice);
+    } else {
+        assert!(tex.choice.starts_with("mosaic:"), "{}", tex.choice);
+        assert_eq!(tex.dims, [300, 4, 4], "the mosaic keeps every voxel");
+        assert!(tex.notes.iter().all(|n| !n.contains("downsampled")), "{:?}", tex.notes);
+    }
+}
+
+#[test]
+fn real_volumes_render_through_the_mosaic_without_downsampling() {
+    // The CT and the 500 × 470 × 136 frog segmentation (beyond the mobile
+    // 3D limit): every mode through the mosaic at full resolution, against
+    // the CPU reference and, where a 3D texture holds the volume, against it.
+    let Some(gpu) = test_gpu() else { return };
+    let Some(caster) = caster(&gpu) else { return };
+    let dir = std::env::var_os("MOBIVIS_DATA")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
+    if !dir.join("volumes").is_dir() {
+        assert!(std::env::var("CI").as_deref() != Ok("true"), "MOBIVIS_DATA is required when CI=true");
+        eprintln!("skipped real volumes: MOBIVIS_DATA not found");
+        return;
+    }
+    for file in ["volumes/cranium_ct.nhdr", "volumes/frog_tissues.vti"] {
+        let vol = mobivis_io::read_volume(&dir.join(file), &Default::default()).unwrap();
+        let tex = VolumeTexture::upload_path(&gpu, &vol, VolumePath::Mosaic).unwrap();
+        assert_eq!(tex.dims, vol.dims(), "{file}: {:?}", tex.notes);
+        let auto = VolumeTexture::upload_path(&gpu, &vol, VolumePath::Auto).unwrap();
+        assert_eq!(auto.dims, vol.dims(), "{file}: auto keeps every voxel ({})", auto.choice);
+        eprintln!("{file}: auto chose {}", auto.choice);
+        let fits3 = gpu.max_texture_3d() >= *vol.dims().iter().max().unwrap();
+        let orbit = Orbit { azimuth_deg: 30.0, elevation_deg: 15.0, distance: 1.0 };
+        let cam = Camera::orbit(vol.anatomical_axes(), vol.extent(), orbit, false, 1.0);
+        for mode in RenderMode::ALL {
+            let s = settings(&vol, mode, cam, 64, false);
+            let name = format!("{}-{}-mosaic", file.replace('/', "-"), mode.name());
+            let psnr = compare(&gpu, &caster, &name, &vol, &s, VolumePath::Mosaic);
+            assert!(psnr >= PSNR_MIN, "{name}: {psnr:.1} dB against the CPU reference");
+            if fits3 {
+                let a = render(&gpu, &caster, &vol, &s, VolumePath::Texture3d);
+                let b = render(&gpu, &caster, &vol, &s, VolumePath::Mosaic);
+                let p = psnr_rgb8(&b, &a);
+                assert!(p >= 40.0, "{name}: mosaic vs 3D texture {p:.1} dB");
+            }
+        }
     }
 }

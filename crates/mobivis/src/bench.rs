@@ -30,6 +30,9 @@ pub(crate) struct BenchVolumeArgs {
     /// Skip the PSNR of the first frame against the CPU reference.
     #[arg(long)]
     pub(crate) no_reference: bool,
+    /// Texture layout on the GPU: auto, 3d or mosaic.
+    #[arg(long, default_value = "auto")]
+    pub(crate) path: String,
     #[command(flatten)]
     pub(crate) view: ViewArgs,
 }
@@ -76,7 +79,8 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     prepare(&vol, Geometry::of(&vol), &a.view)?;
     let gpu = Gpu::from_env()?;
     let caps = gpu.capabilities().clone();
-    let gv = GpuVolume::new(&gpu, &vol)?;
+    let gv = GpuVolume::new(&gpu, &vol, crate::render::parse_path(&a.path)?)?;
+    println!("path: {}", gv.texture.choice);
     for n in &gv.texture.notes {
         println!("note: {n}");
     }
@@ -122,7 +126,10 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     );
     println!(
         "{:<14} {:>9.2} {:>9.2} {:>11} {:>12.3e} {:>10}",
-        "mobivis/3d",
+        match gv.texture.layout {
+            mobivis_render::volume::VolumeLayout::Texture3d => "mobivis/3d",
+            mobivis_render::volume::VolumeLayout::Mosaic(_) => "mobivis/mosaic",
+        },
         percentile(&wall, 0.5),
         percentile(&wall, 0.95),
         if gpu_ms.is_empty() { "–".to_string() } else { format!("{:.2}", percentile(&gpu_ms, 0.5)) },
@@ -146,7 +153,10 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
             "bench": "volume",
             "adapter": {"name": caps.adapter, "backend": caps.backend, "tier": caps.tier.to_string()},
             "runs": [{
-                "name": "mobivis/3d",
+                "name": match gv.texture.layout {
+                    mobivis_render::volume::VolumeLayout::Texture3d => "mobivis/3d",
+                    mobivis_render::volume::VolumeLayout::Mosaic(_) => "mobivis/mosaic",
+                },
                 "ms_p50": percentile(&wall, 0.5),
                 "ms_p95": percentile(&wall, 0.95),
                 "gpu_ms_p50": (!gpu_ms.is_empty()).then(|| percentile(&gpu_ms, 0.5)),

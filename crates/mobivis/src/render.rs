@@ -7,6 +7,7 @@ use mobivis_data::{RaycastSettings, Volume};
 use mobivis_gpu::{Gpu, OffscreenTarget};
 use mobivis_io::{RawParams, ReadOptions};
 use mobivis_render::frame::FrameStats;
+use mobivis_render::volume::VolumePath;
 use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame};
 
 use crate::errors::bad;
@@ -88,6 +89,15 @@ pub(crate) struct RenderVolumeArgs {
     /// Render with the CPU reference ray caster instead of the GPU.
     #[arg(long)]
     pub(crate) cpu: bool,
+    /// Texture layout on the GPU: auto (a 3D texture where it holds the volume, else a mosaic of 2D slices), 3d or
+    /// mosaic.
+    #[arg(long, default_value = "auto")]
+    pub(crate) path: String,
+}
+
+/// Parses `--path`.
+pub(crate) fn parse_path(s: &str) -> Result<VolumePath> {
+    s.parse().map_err(|e: String| bad(format!("--path: {e}")))
 }
 
 /// A one-line description of a volume.
@@ -105,9 +115,9 @@ pub(crate) struct GpuVolume {
 }
 
 impl GpuVolume {
-    pub(crate) fn new(gpu: &Gpu, vol: &Volume) -> Result<Self> {
+    pub(crate) fn new(gpu: &Gpu, vol: &Volume, path: VolumePath) -> Result<Self> {
         let caster = VolumeRaycaster::new(gpu)?;
-        let texture = VolumeTexture::upload(gpu, vol)?;
+        let texture = VolumeTexture::upload_path(gpu, vol, path)?;
         Ok(GpuVolume { caster, texture })
     }
 
@@ -150,6 +160,7 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
     // Options are checked before the GPU is touched, so a bad flag is a bad
     // flag on every device; a downsampled upload re-derives the geometry.
     let mut p = prepare(&vol, Geometry::of(&vol), &a.view)?;
+    let path = parse_path(&a.path)?;
     let pixels = if a.cpu {
         let t = std::time::Instant::now();
         let px = mobivis_bake::raycast::render(&vol, &p.settings);
@@ -159,7 +170,8 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
         let gpu = Gpu::from_env()?;
         let c = gpu.capabilities();
         println!("gpu: {} ({}, tier {})", c.adapter, c.backend, c.tier);
-        let gv = GpuVolume::new(&gpu, &vol)?;
+        let gv = GpuVolume::new(&gpu, &vol, path)?;
+        println!("path: {}", gv.texture.choice);
         for n in &gv.texture.notes {
             println!("note: {n}");
         }

@@ -101,6 +101,7 @@ fn bad_options_exit_2() {
         vec!["render", "volume", r, "--raw-dims", "4,4,4", "--raw-type", "u64", "-o", o],
         vec!["render", "volume", r, "--raw-dims", "4,4,5", "--raw-type", "u8", "-o", o],
         vec!["render", "volume", r, "--raw-dims", "4,4,4", "--raw-type", "u8", "--size", "0x9", "-o", o],
+        vec!["render", "volume", r, "--raw-dims", "4,4,4", "--raw-type", "u8", "--path", "slices", "-o", o],
         vec!["render", "volume", r, "--raw-dims", "4,4,4", "--raw-type", "u8", "--window", "5,1", "-o", o],
         vec!["render", "volume", r, "--raw-dims", "4,4,4", "--raw-type", "u8", "--preset", "nope", "-o", o],
         vec!["render", "volume", r, "--raw-dims", "4,4,4", "--raw-type", "u8", "--mode", "nope", "-o", o],
@@ -119,9 +120,9 @@ fn read_png(p: &Path) -> image::RgbaImage {
     image::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).to_rgba8()
 }
 
-/// Exact-mode MIP through the CLI against the maximum projection computed
-/// directly from the voxels: RMS ≤ 1/255 of the window.
-fn check_exact_mip(file: &Path, view: &str) {
+/// Exact-mode MIP through the CLI (texture `path`) against the maximum
+/// projection computed directly from the voxels: RMS ≤ 1/255 of the window.
+fn check_exact_mip(file: &Path, view: &str, path: &str) {
     let dir = scratch("exact");
     let out = dir.join("mip.png");
     let o = mobivis(&[
@@ -133,10 +134,13 @@ fn check_exact_mip(file: &Path, view: &str) {
         "--ortho",
         "--view",
         view,
+        "--path",
+        path,
         "-o",
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("path: {path}")), "the CLI says which path");
     let img = read_png(&out);
     let vol = mobivis_io::read_volume(file, &Default::default()).unwrap();
     let d = vol.dims();
@@ -162,8 +166,8 @@ fn check_exact_mip(file: &Path, view: &str) {
         }
     }
     let rms = (sq / (d[ca] * d[ra]) as f64).sqrt();
-    eprintln!("{} {view}: exact MIP RMS {rms:.3} (of 255)", file.display());
-    assert!(rms <= 1.0, "{}: RMS {rms:.3} > 1/255 of the window", file.display());
+    eprintln!("{} {view} {path}: exact MIP RMS {rms:.3} (of 255)", file.display());
+    assert!(rms <= 1.0, "{} {path}: RMS {rms:.3} > 1/255 of the window", file.display());
 }
 
 #[test]
@@ -172,9 +176,11 @@ fn exact_mip_of_real_volumes_equals_voxel_maximum() {
     if !has_gpu() {
         return;
     }
-    check_exact_mip(&data.join("volumes/cranium_ct.nhdr"), "+z");
-    check_exact_mip(&data.join("volumes/ch2.nii.gz"), "-x");
-    check_exact_mip(&data.join("volumes/heart.vtk"), "+y");
+    for path in ["3d", "mosaic"] {
+        check_exact_mip(&data.join("volumes/cranium_ct.nhdr"), "+z", path);
+        check_exact_mip(&data.join("volumes/ch2.nii.gz"), "-x", path);
+        check_exact_mip(&data.join("volumes/heart.vtk"), "+y", path);
+    }
 }
 
 #[test]

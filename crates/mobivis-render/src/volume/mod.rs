@@ -2,7 +2,9 @@
 
 mod texture;
 
-pub use texture::{TextureEncoding, VolumeTexture, choose_encoding, fit_factors};
+pub use texture::{
+    MosaicLayout, TextureEncoding, VolumeLayout, VolumePath, VolumeTexture, choose_encoding, fit_factors, mosaic_layers,
+};
 
 use bytemuck::{Pod, Zeroable};
 use mobivis_data::RaycastSettings;
@@ -11,8 +13,51 @@ use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
 
 use crate::fullscreen::{fullscreen_pipeline, sampler_entry, texture_entry, uniform_entry};
 
-/// The WGSL source of the ray caster.
+/// The WGSL source of the ray caster (without its volume binding, see [`raycast_wgsl`]).
 pub const RAYCAST_WGSL: &str = include_str!("raycast.wgsl");
+
+/// The volume binding and `sample_tc` of the 3D-texture path.
+const SAMPLE_3D: &str = "@group(0) @binding(1) var volume: texture_3d<f32>;
+
+fn sample_tc(tc: vec3f) -> f32 {
+    return textureSampleLevel(volume, volume_sampler, tc, 0.0).r;
+}
+";
+
+/// The volume binding and `sample_tc` of the mosaic path: bilinear within
+/// two neighbouring slices' tiles (clamped half a texel inside, as
+/// clamp-to-edge does, the border keeping the footprint in the tile) and a
+/// lerp between them.
+const SAMPLE_MOSAIC: &str = "@group(0) @binding(1) var volume: texture_2d_array<f32>;
+
+fn slice_value(xy: vec2f, s: i32) -> f32 {
+    let per = i32(p.mosaic.y);
+    let page = s / per;
+    let k = s - page * per;
+    let row = i32(p.mosaic.x);
+    let corner = vec2f(f32(k % row), f32(k / row)) * p.mosaic.zw;
+    let dims = p.mosaic.zw - vec2f(2.0);
+    let t = corner + vec2f(1.0) + clamp(xy * dims, vec2f(0.5), dims - vec2f(0.5));
+    return textureSampleLevel(volume, volume_sampler, t / p.mosaic_page.xy, page, 0.0).r;
+}
+
+fn sample_tc(tc: vec3f) -> f32 {
+    let depth = p.mosaic_page.z;
+    let z = clamp(tc.z * depth - 0.5, 0.0, depth - 1.0);
+    let z0 = floor(z);
+    let s0 = i32(z0);
+    let s1 = min(s0 + 1, i32(depth) - 1);
+    return mix(slice_value(tc.xy, s0), slice_value(tc.xy, s1), z - z0);
+}
+";
+
+/// The ray caster's WGSL for the 3D-texture path or the mosaic path.
+pub fn raycast_wgsl(mosaic: bool) -> String {
+    let sample = if mosaic { SAMPLE_MOSAIC } else { SAMPLE_3D };
+    // The sampling functions read the uniform, so they follow its declaration.
+    let at = RAYCAST_WGSL.find("@group(0) @binding(2)").unwrap_or(0);
+    format!("{}{sample}\n{}", &RAYCAST_WGSL[..at], &RAYCAST_WGSL[at..])
+}
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -31,15 +76,19 @@ struct Params {
     iso_color: [f32; 4],
     flags: [u32; 4],
     lut: [f32; 4],
+    mosaic: [f32; 4],
+    mosaic_page: [f32; 4],
 }
 
-/// The fragment-shader ray caster on a 3D texture: every mode of
-/// [`mobivis_data::RenderMode`]. Owns its pipeline; a frame binds a
-/// [`VolumeTexture`], a transfer-function table and the settings.
+/// The fragment-shader ray caster: every mode of
+/// [`mobivis_data::RenderMode`], on a 3D texture or on a mosaic of 2D slices
+/// (the only path of the `minimal` tier). Owns its pipelines; a frame binds
+/// a [`VolumeTexture`], a transfer-function table and the settings.
 #[derive(Debug)]
 pub struct VolumeRaycaster {
-    pipeline: wgpu::RenderPipeline,
-    layout: wgpu::BindGroupLayout,
+    /// The 3D-texture pipeline and its layout (none without 3D textures).
+    texture3d: Option<(wgpu::RenderPipeline, wgpu::BindGroupLayout)>,
+    mosaic: (wgpu::RenderPipeline, wgpu::BindGroupLayout),
     volume_sampler: wgpu::Sampler,
     lut_sampler: wgpu::Sampler,
 }
@@ -56,51 +105,53 @@ fn linear_sampler(gpu: &Gpu, label: &str) -> wgpu::Sampler {
     })
 }
 
+fn pipeline(gpu: &Gpu, mosaic: bool) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
+    let what = if mosaic { "mosaic" } else { "3D texture" };
+    let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(&format!("raycast.wgsl ({what})")),
+        source: wgpu::ShaderSource::Wgsl(raycast_wgsl(mosaic).into()),
+    });
+    let dim = if mosaic { wgpu::TextureViewDimension::D2Array } else { wgpu::TextureViewDimension::D3 };
+    let layout = gpu.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(&format!("volume ray-cast bindings ({what})")),
+        entries: &[
+            uniform_entry(0),
+            texture_entry(1, dim),
+            sampler_entry(2),
+            texture_entry(3, wgpu::TextureViewDimension::D2),
+            sampler_entry(4),
+        ],
+    });
+    let pl = gpu.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(&format!("volume ray-cast layout ({what})")),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    let label = format!("volume ray-cast pipeline ({what})");
+    let p = fullscreen_pipeline(&gpu.device, &label, &pl, &module, "fs_main", &[OffscreenTarget::FORMAT]);
+    (p, layout)
+}
+
 impl VolumeRaycaster {
-    /// Builds the pipeline; fails (not panics) on a validation error.
+    /// Builds the pipelines (the 3D-texture one where the tier has 3D
+    /// textures); fails (not panics) on a validation error.
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
-        if !gpu.tier().has_3d_textures() {
-            return Err(GpuError::Unsupported(
-                "the 'minimal' tier has no 3D textures: volumes need the 2D texture mosaic path, which is not \
-                 implemented yet (use MOBIVIS_TIER=mobile or full)"
-                    .into(),
-            ));
-        }
-        gpu.scoped("volume ray-cast pipeline", || {
-            let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("raycast.wgsl"),
-                source: wgpu::ShaderSource::Wgsl(RAYCAST_WGSL.into()),
-            });
-            let layout = gpu.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("volume ray-cast bindings"),
-                entries: &[
-                    uniform_entry(0),
-                    texture_entry(1, wgpu::TextureViewDimension::D3),
-                    sampler_entry(2),
-                    texture_entry(3, wgpu::TextureViewDimension::D2),
-                    sampler_entry(4),
-                ],
-            });
-            let pl = gpu.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("volume ray-cast layout"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
-            let pipeline = fullscreen_pipeline(
-                &gpu.device,
-                "volume ray-cast pipeline",
-                &pl,
-                &module,
-                "fs_main",
-                &[OffscreenTarget::FORMAT],
-            );
-            VolumeRaycaster {
-                pipeline,
-                layout,
-                volume_sampler: linear_sampler(gpu, "volume sampler"),
-                lut_sampler: linear_sampler(gpu, "transfer-function sampler"),
-            }
+        gpu.scoped("volume ray-cast pipelines", || VolumeRaycaster {
+            texture3d: gpu.tier().has_3d_textures().then(|| pipeline(gpu, false)),
+            mosaic: pipeline(gpu, true),
+            volume_sampler: linear_sampler(gpu, "volume sampler"),
+            lut_sampler: linear_sampler(gpu, "transfer-function sampler"),
         })
+    }
+
+    /// The pipeline and bind group layout for `vol`'s layout.
+    fn for_volume(&self, vol: &VolumeTexture) -> Result<&(wgpu::RenderPipeline, wgpu::BindGroupLayout), GpuError> {
+        match vol.layout {
+            VolumeLayout::Mosaic(_) => Ok(&self.mosaic),
+            VolumeLayout::Texture3d => self.texture3d.as_ref().ok_or_else(|| {
+                GpuError::Unsupported("this tier has no 3D textures: upload the volume as a mosaic".into())
+            }),
+        }
     }
 
     /// Uploads the transfer-function table of `settings` for `vol` (RGBA16F,
@@ -144,6 +195,7 @@ impl VolumeRaycaster {
         settings: &RaycastSettings,
     ) -> Result<wgpu::BindGroup, GpuError> {
         let params = params(vol, settings);
+        let (_, layout) = self.for_volume(vol)?;
         let lut_view = lut
             .create_view(&wgpu::TextureViewDescriptor { label: Some("transfer-function view"), ..Default::default() });
         gpu.scoped("volume ray-cast bind group", || {
@@ -155,7 +207,7 @@ impl VolumeRaycaster {
             });
             gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("volume ray-cast bind group"),
-                layout: &self.layout,
+                layout,
                 entries: &[
                     wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&vol.view) },
@@ -167,14 +219,17 @@ impl VolumeRaycaster {
         })
     }
 
-    /// Records the ray-cast pass into `enc`, drawing into `target`.
+    /// Records the ray-cast pass of `vol` (bound by [`Self::bind`]) into
+    /// `enc`, drawing into `target`.
     pub fn record(
         &self,
         enc: &mut wgpu::CommandEncoder,
         target: &OffscreenTarget,
+        vol: &VolumeTexture,
         bind: &wgpu::BindGroup,
         timer: &mut GpuTimer,
-    ) {
+    ) -> Result<(), GpuError> {
+        let (pipeline, _) = self.for_volume(vol)?;
         let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("volume ray cast"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -188,9 +243,10 @@ impl VolumeRaycaster {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(&self.pipeline);
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, bind, &[]);
         pass.draw(0..3, 0..1);
+        Ok(())
     }
 }
 
@@ -218,6 +274,17 @@ fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
         iso_color: [s.iso_color[0], s.iso_color[1], s.iso_color[2], 1.0],
         flags: [s.mode.index(), s.jitter as u32, s.tf.shade as u32, max_samples],
         lut: [LUT_SIZE as f32, 0.0, 0.0, 0.0],
+        mosaic: match vol.layout {
+            VolumeLayout::Mosaic(m) => {
+                let (tw, th) = m.tile();
+                [m.tiles_x as f32, m.per_page as f32, tw as f32, th as f32]
+            }
+            VolumeLayout::Texture3d => [0.0; 4],
+        },
+        mosaic_page: match vol.layout {
+            VolumeLayout::Mosaic(m) => [m.width as f32, m.height as f32, m.dims[2] as f32, 0.0],
+            VolumeLayout::Texture3d => [0.0; 4],
+        },
     }
 }
 
@@ -225,14 +292,17 @@ fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
 mod tests {
     #[test]
     fn raycast_shader_validates_with_naga() {
-        let module = naga::front::wgsl::parse_str(super::RAYCAST_WGSL).expect("WGSL parses");
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
-            .validate(&module)
-            .expect("WGSL validates without optional capabilities");
+        for mosaic in [false, true] {
+            let src = super::raycast_wgsl(mosaic);
+            let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}", e.emit_to_string(&src)));
+            naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
+                .validate(&module)
+                .expect("WGSL validates without optional capabilities");
+        }
     }
 
     #[test]
     fn params_are_std140_sized() {
-        assert_eq!(std::mem::size_of::<super::Params>(), 14 * 16);
+        assert_eq!(std::mem::size_of::<super::Params>(), 16 * 16);
     }
 }

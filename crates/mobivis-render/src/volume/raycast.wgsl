@@ -1,6 +1,9 @@
-// GPU ray casting on a 3D texture: one fullscreen triangle, one ray per
-// fragment. The math is documented in mobivis_data::raycast and mirrored by
-// the CPU reference (mobivis-bake/src/raycast.rs); keep the two in step.
+// GPU ray casting: one fullscreen triangle, one ray per fragment. The math
+// is documented in mobivis_data::raycast and mirrored by the CPU reference
+// (mobivis-bake/src/raycast.rs); keep the two in step. Prepended: the
+// volume binding (1) and `sample_tc(tc) -> f32`, the trilinear texel value
+// at texture coordinates tc in [0, 1]³ with clamp-to-edge — a 3D texture
+// fetch, or two bilinear fetches of a mosaic and a lerp (volume/mod.rs).
 
 struct Params {
     eye: vec4f,        // xyz eye / image-plane centre
@@ -17,10 +20,11 @@ struct Params {
     iso_color: vec4f,  // rgb
     flags: vec4u,      // x mode, y jitter, z shade, w max samples
     lut: vec4f,        // x LUT size
+    mosaic: vec4f,     // mosaic: x tiles per row, y tiles per page, z tile width, w tile height (texels)
+    mosaic_page: vec4f,// mosaic: x page width, y page height, z slices
 };
 
 @group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var volume: texture_3d<f32>;
 @group(0) @binding(2) var volume_sampler: sampler;
 @group(0) @binding(3) var lut_tex: texture_2d<f32>;
 @group(0) @binding(4) var lut_sampler: sampler;
@@ -39,8 +43,7 @@ fn pcg(v: u32) -> u32 {
 
 fn value_at(pos: vec3f) -> f32 {
     let tc = pos * p.inv_extent.xyz + 0.5;
-    let t = textureSampleLevel(volume, volume_sampler, tc, 0.0).r;
-    return t * p.value.x + p.value.y;
+    return sample_tc(tc) * p.value.x + p.value.y;
 }
 
 fn gradient(pos: vec3f) -> vec3f {
@@ -48,9 +51,9 @@ fn gradient(pos: vec3f) -> vec3f {
     let dx = vec3f(p.texel.x, 0.0, 0.0);
     let dy = vec3f(0.0, p.texel.y, 0.0);
     let dz = vec3f(0.0, 0.0, p.texel.z);
-    let gx = textureSampleLevel(volume, volume_sampler, tc + dx, 0.0).r - textureSampleLevel(volume, volume_sampler, tc - dx, 0.0).r;
-    let gy = textureSampleLevel(volume, volume_sampler, tc + dy, 0.0).r - textureSampleLevel(volume, volume_sampler, tc - dy, 0.0).r;
-    let gz = textureSampleLevel(volume, volume_sampler, tc + dz, 0.0).r - textureSampleLevel(volume, volume_sampler, tc - dz, 0.0).r;
+    let gx = sample_tc(tc + dx) - sample_tc(tc - dx);
+    let gy = sample_tc(tc + dy) - sample_tc(tc - dy);
+    let gz = sample_tc(tc + dz) - sample_tc(tc - dz);
     return vec3f(gx, gy, gz) * p.value.x / (2.0 * p.spacing.xyz);
 }
 

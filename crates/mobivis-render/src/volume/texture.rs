@@ -1,5 +1,7 @@
-//! The GPU twin of a volume: a 3D texture in the best filterable format the
-//! tier allows, with the affine map from texel values back to voxel values.
+//! The GPU twin of a volume: a 3D texture, or a mosaic of its slices in 2D
+//! texture pages where 3D textures are missing or too small (Noguera et al.
+//! 2012), in the best filterable format the tier allows, with the affine map
+//! from texel values back to voxel values.
 
 use glam::Vec3;
 use mobivis_data::{Volume, VoxelData, VoxelType};
@@ -18,10 +20,130 @@ pub struct TextureEncoding {
     pub bits: u32,
 }
 
+/// Which texture layout holds a volume on the GPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum VolumePath {
+    /// A 3D texture where it holds the volume at full resolution, else a
+    /// mosaic where that does, else the 3D texture downsampled (or the
+    /// mosaic downsampled, without 3D textures).
+    #[default]
+    Auto,
+    /// A 3D texture (downsampled to the tier's 3D limit where needed).
+    Texture3d,
+    /// A mosaic of 2D slices in the pages of a 2D array texture.
+    Mosaic,
+}
+
+impl std::str::FromStr for VolumePath {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "auto" => Ok(VolumePath::Auto),
+            "3d" => Ok(VolumePath::Texture3d),
+            "mosaic" => Ok(VolumePath::Mosaic),
+            other => Err(format!("unknown volume path '{other}' (expected auto, 3d or mosaic)")),
+        }
+    }
+}
+
+/// How the slices of a `w × h × d` volume tile 2D pages: each slice is a
+/// tile of `(w + 2) × (h + 2)` texels — the slice with a one-texel border
+/// that repeats its edge, so bilinear filtering never reads a neighbour —
+/// `tiles_x` to a row, `per_page` to a page, pages in a 2D array texture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MosaicLayout {
+    /// Voxels per axis.
+    pub dims: [u32; 3],
+    /// Tiles per row.
+    pub tiles_x: u32,
+    /// Tiles per page.
+    pub per_page: u32,
+    /// Page width in texels.
+    pub width: u32,
+    /// Page height in texels.
+    pub height: u32,
+    /// Pages holding slices.
+    pub pages: u32,
+}
+
+/// Array layers a mosaic texture has: its pages, and at least two (a
+/// one-slice volume gets an empty second page, see [`MosaicLayout::fit`]).
+pub fn mosaic_layers(m: &MosaicLayout) -> u32 {
+    m.pages.max(2)
+}
+
+impl MosaicLayout {
+    /// The layout of `dims` in pages of at most `max_2d` texels per side and
+    /// at most `max_pages` pages, or `None` where it does not fit.
+    pub fn fit(dims: [u32; 3], max_2d: u32, max_pages: u32) -> Option<Self> {
+        let (tw, th) = (dims[0] + 2, dims[1] + 2);
+        if dims.contains(&0) || tw > max_2d || th > max_2d {
+            return None;
+        }
+        // At least two pages where there are two slices: wgpu's GL backend
+        // makes a one-layer texture a plain 2D texture, which cannot be
+        // viewed as an array (splitting costs no memory).
+        let (cap_x, rows_max) = (max_2d / tw, max_2d / th);
+        let per_page = (cap_x * rows_max).min(dims[2].div_ceil(2));
+        let tiles_x = cap_x.min(per_page);
+        let pages = dims[2].div_ceil(per_page);
+        if pages > max_pages {
+            return None;
+        }
+        let rows = per_page.div_ceil(tiles_x);
+        Some(MosaicLayout { dims, tiles_x, per_page, width: tiles_x * tw, height: rows * th, pages })
+    }
+
+    /// Tile width and height in texels (the slice and its border).
+    pub fn tile(&self) -> (u32, u32) {
+        (self.dims[0] + 2, self.dims[1] + 2)
+    }
+
+    /// The page of slice `z` and the texel of its tile's corner (border included).
+    pub fn origin(&self, z: u32) -> (u32, u32, u32) {
+        let (tw, th) = self.tile();
+        let (page, k) = (z / self.per_page, z % self.per_page);
+        (page, (k % self.tiles_x) * tw, (k / self.tiles_x) * th)
+    }
+
+    /// Lays out `voxels` (`bpp` bytes each, x fastest) into the pages, one
+    /// after the other, rows packed; texels outside every tile are zero.
+    pub fn arrange(&self, voxels: &[u8], bpp: usize) -> Vec<u8> {
+        let [w, h, d] = self.dims.map(|v| v as usize);
+        let (tw, th) = (w + 2, h + 2);
+        let (pw, ph) = (self.width as usize, self.height as usize);
+        let mut out = vec![0u8; pw * ph * self.pages as usize * bpp];
+        for z in 0..d {
+            let (page, ox, oy) = self.origin(z as u32);
+            let base = page as usize * pw * ph;
+            for ty in 0..th {
+                let y = ty.saturating_sub(1).min(h - 1);
+                for tx in 0..tw {
+                    let x = tx.saturating_sub(1).min(w - 1);
+                    let src = ((z * h + y) * w + x) * bpp;
+                    let dst = (base + (oy as usize + ty) * pw + ox as usize + tx) * bpp;
+                    out[dst..dst + bpp].copy_from_slice(&voxels[src..src + bpp]);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Where a volume's texels are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VolumeLayout {
+    /// One 3D texture.
+    Texture3d,
+    /// A mosaic of slices (the texture is a 2D array of its pages).
+    Mosaic(MosaicLayout),
+}
+
 /// A volume on the GPU (`CpuVolume` is [`Volume`]).
 #[derive(Debug)]
 pub struct VolumeTexture {
-    /// The 3D texture.
+    /// The 3D texture, or the 2D array texture of the mosaic's pages.
     pub texture: wgpu::Texture,
     /// Its view.
     pub view: wgpu::TextureView,
@@ -37,6 +159,10 @@ pub struct VolumeTexture {
     pub encoding: TextureEncoding,
     /// What the upload had to change, for the user (downsampling, precision).
     pub notes: Vec<String>,
+    /// The texture layout.
+    pub layout: VolumeLayout,
+    /// The path taken and why, for the user.
+    pub choice: String,
 }
 
 /// Picks the texture encoding for a voxel type on this device and tier:
@@ -82,29 +208,70 @@ pub fn fit_factors(dims: [u32; 3], max: u32) -> [u32; 3] {
 }
 
 impl VolumeTexture {
-    /// Uploads `vol`. Under the `mobile` tier volumes larger than the 3D
-    /// limit (256) are box-downsampled to fit, and a note says so; under
-    /// `minimal` this fails: that tier has no 3D textures.
+    /// Uploads `vol` as a 3D texture. Under the `mobile` tier volumes larger
+    /// than the 3D limit (256) are box-downsampled to fit, and a note says
+    /// so; under `minimal` this fails: that tier has no 3D textures (see
+    /// [`Self::upload_path`] for the mosaic).
     pub fn upload(gpu: &Gpu, vol: &Volume) -> Result<Self, GpuError> {
-        let max = gpu.max_texture_3d();
-        if max == 0 {
-            return Err(GpuError::Unsupported(format!(
-                "the '{}' tier has no 3D textures: volumes need the 2D texture mosaic path, which is not implemented \
-                 yet (use MOBIVIS_TIER=mobile or full)",
-                gpu.tier()
-            )));
-        }
+        Self::upload_path(gpu, vol, VolumePath::Texture3d)
+    }
+
+    /// Uploads `vol` along `path` ([`VolumePath::Auto`] chooses, and
+    /// [`Self::choice`] says what and why).
+    pub fn upload_path(gpu: &Gpu, vol: &Volume, path: VolumePath) -> Result<Self, GpuError> {
+        let max3 = gpu.max_texture_3d();
+        let limits = gpu.device.limits();
+        let (max2, layers) = (limits.max_texture_dimension_2d, limits.max_texture_array_layers);
+        let dims = vol.dims();
+        let fits3 = max3 > 0 && dims.iter().all(|&d| d <= max3);
+        let mosaic = MosaicLayout::fit(dims, max2, layers);
+        let [a, b, c] = dims;
+        let (use_mosaic, why) = match path {
+            VolumePath::Texture3d => {
+                if max3 == 0 {
+                    return Err(GpuError::Unsupported(format!(
+                        "the '{}' tier has no 3D textures: use the mosaic path (--path mosaic or auto)",
+                        gpu.tier()
+                    )));
+                }
+                (false, "3d: as asked".to_string())
+            }
+            VolumePath::Mosaic => (true, "mosaic: as asked".to_string()),
+            VolumePath::Auto if fits3 => (false, format!("3d: {a}×{b}×{c} fits 3D textures of {max3} per axis")),
+            VolumePath::Auto if max3 == 0 => (true, format!("mosaic: the '{}' tier has no 3D textures", gpu.tier())),
+            VolumePath::Auto if mosaic.is_some() => (
+                true,
+                format!(
+                    "mosaic: {a}×{b}×{c} is over the 3D limit of {max3} per axis, and its slices fit 2D pages of {max2}"
+                ),
+            ),
+            VolumePath::Auto => (false, format!("3d: {a}×{b}×{c} fits neither path; downsampled to {max3} per axis")),
+        };
         let mut notes = Vec::new();
-        let factors = fit_factors(vol.dims(), max);
+        // Downsampling factors: to the 3D limit, or until the mosaic fits.
+        let factors = if use_mosaic {
+            let mut f = fit_factors([a, b, 1], max2.saturating_sub(2).max(1));
+            f[2] = 1;
+            while MosaicLayout::fit([a.div_ceil(f[0]), b.div_ceil(f[1]), c.div_ceil(f[2])], max2, layers).is_none() {
+                if f[2] > 1 << 16 {
+                    return Err(GpuError::Unsupported(format!("{a}×{b}×{c} does not fit a mosaic of {max2}² pages")));
+                }
+                f[2] += 1;
+            }
+            f
+        } else {
+            fit_factors(dims, max3)
+        };
         let small;
         let vol = if factors != [1, 1, 1] {
             small = vol.downsample(factors);
-            let [a, b, c] = vol.dims();
             let [x, y, z] = small.dims();
-            notes.push(format!(
-                "downsampled {a}×{b}×{c} → {x}×{y}×{z} to fit 3D textures of at most {max} per axis (tier {})",
-                gpu.tier()
-            ));
+            let limit = if use_mosaic {
+                format!("mosaic pages of {max2}² ({layers} at most)")
+            } else {
+                format!("3D textures of at most {max3} per axis")
+            };
+            notes.push(format!("downsampled {a}×{b}×{c} → {x}×{y}×{z} to fit {limit} (tier {})", gpu.tier()));
             &small
         } else {
             vol
@@ -125,31 +292,60 @@ impl VolumeTexture {
             ));
         }
         let d = vol.dims();
-        let size = wgpu::Extent3d { width: d[0], height: d[1], depth_or_array_layers: d[2] };
-        let texture = gpu.scoped("volume texture", || {
+        let bytes = encode(vol.data(), &enc);
+        let bpp = enc.format.block_copy_size(None).unwrap_or(1);
+        let (layout, size, dimension, bytes, row) = if use_mosaic {
+            let m = MosaicLayout::fit(d, max2, layers).expect("the factors make it fit");
+            let size = wgpu::Extent3d { width: m.width, height: m.height, depth_or_array_layers: mosaic_layers(&m) };
+            let mut paged = m.arrange(&bytes, bpp as usize);
+            paged.resize((m.width * m.height * mosaic_layers(&m) * bpp) as usize, 0);
+            (VolumeLayout::Mosaic(m), size, wgpu::TextureDimension::D2, paged, (m.width, m.height))
+        } else {
+            let size = wgpu::Extent3d { width: d[0], height: d[1], depth_or_array_layers: d[2] };
+            (VolumeLayout::Texture3d, size, wgpu::TextureDimension::D3, bytes, (d[0], d[1]))
+        };
+        let label = if use_mosaic { "volume mosaic" } else { "volume texture" };
+        let texture = gpu.scoped(label, || {
             gpu.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("volume texture"),
+                label: Some(label),
                 size,
                 mip_level_count: 1,
                 sample_count: 1,
-                dimension: wgpu::TextureDimension::D3,
+                dimension,
                 format: enc.format,
                 usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
                 view_formats: &[],
             })
         })?;
-        let bytes = encode(vol.data(), &enc);
-        let bpp = enc.format.block_copy_size(None).unwrap_or(1);
         gpu.scoped("volume upload", || {
             gpu.queue.write_texture(
                 texture.as_image_copy(),
                 &bytes,
-                wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(d[0] * bpp), rows_per_image: Some(d[1]) },
+                wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row.0 * bpp),
+                    rows_per_image: Some(row.1),
+                },
                 size,
             )
         })?;
-        let view =
-            texture.create_view(&wgpu::TextureViewDescriptor { label: Some("volume view"), ..Default::default() });
+        let dim = if use_mosaic { wgpu::TextureViewDimension::D2Array } else { wgpu::TextureViewDimension::D3 };
+        let view = texture.create_view(&wgpu::TextureViewDescriptor {
+            label: Some("volume view"),
+            dimension: Some(dim),
+            ..Default::default()
+        });
+        let choice = match layout {
+            VolumeLayout::Mosaic(m) => format!(
+                "{why} ({} page{} of {}×{}, {} tiles each)",
+                m.pages,
+                if m.pages == 1 { "" } else { "s" },
+                m.width,
+                m.height,
+                m.per_page
+            ),
+            VolumeLayout::Texture3d => why,
+        };
         Ok(VolumeTexture {
             texture,
             view,
@@ -159,19 +355,55 @@ impl VolumeTexture {
             range: vol.range(),
             encoding: enc,
             notes,
+            layout,
+            choice,
         })
     }
 
     /// Bytes the texture occupies on the GPU.
     pub fn gpu_bytes(&self) -> u64 {
         let bpp = self.encoding.format.block_copy_size(None).unwrap_or(1) as u64;
-        self.dims.iter().map(|&d| d as u64).product::<u64>() * bpp
+        match self.layout {
+            VolumeLayout::Texture3d => self.dims.iter().map(|&d| d as u64).product::<u64>() * bpp,
+            VolumeLayout::Mosaic(m) => m.width as u64 * m.height as u64 * mosaic_layers(&m) as u64 * bpp,
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn mosaic_tiles_fit_their_pages_with_borders_that_repeat_the_edge() {
+        // The CT's size in WebGL2 pages: 7 × 7 tiles of 258², 3 pages.
+        let m = MosaicLayout::fit([256, 256, 108], 2048, 256).unwrap();
+        assert_eq!((m.tiles_x, m.per_page, m.pages, m.width, m.height), (7, 49, 3, 7 * 258, 7 * 258));
+        // The MRI: 6 × 5 tiles of 303 × 372 per page, 11 pages.
+        let m = MosaicLayout::fit([301, 370, 316], 2048, 256).unwrap();
+        assert_eq!((m.tiles_x, m.per_page, m.pages), (6, 30, 11));
+        assert!(MosaicLayout::fit([2047, 8, 8], 2048, 256).is_none());
+        assert!(MosaicLayout::fit([8, 8, 4096], 64, 100).is_none(), "114 pages of 36 tiles");
+        // A 3 × 2 × 5 volume of distinct values, 2 tiles per row, 4 per page.
+        // (Three per page, not four: two pages at least.)
+        let m = MosaicLayout::fit([3, 2, 5], 10, 4).unwrap();
+        assert_eq!((m.tiles_x, m.per_page, m.pages, m.width, m.height), (2, 3, 2, 10, 8));
+        let one = MosaicLayout::fit([4, 4, 1], 64, 4).unwrap();
+        assert_eq!((one.pages, mosaic_layers(&one)), (1, 2));
+        let voxels: Vec<u8> = (0..30).collect();
+        let out = m.arrange(&voxels, 1);
+        assert_eq!(out.len(), 10 * 8 * 2);
+        for z in 0..5u32 {
+            let (page, ox, oy) = m.origin(z);
+            for ty in 0..4u32 {
+                for tx in 0..5u32 {
+                    let (x, y) = (tx.saturating_sub(1).min(2), ty.saturating_sub(1).min(1));
+                    let got = out[((page * 8 + oy + ty) * 10 + ox + tx) as usize];
+                    assert_eq!(got, (z * 6 + y * 3 + x) as u8, "slice {z} tile texel ({tx}, {ty})");
+                }
+            }
+        }
+    }
 
     #[test]
     fn factors_fit_the_limit() {
