@@ -8,6 +8,8 @@ use mobivis_data::{Camera, Orbit, Volume, synthetic};
 use mobivis_gpu::Gpu;
 use serde_json::json;
 
+use mobivis_render::volume::{VolumeLayout, VolumePath};
+
 use crate::errors::bad;
 use crate::render::{GpuVolume, InputArgs, describe, load};
 use crate::view::{Geometry, ViewArgs, orbit, prepare};
@@ -33,6 +35,9 @@ pub(crate) struct BenchVolumeArgs {
     /// Texture layout on the GPU: auto, 3d or mosaic.
     #[arg(long, default_value = "auto")]
     pub(crate) path: String,
+    /// Measure every path the adapter has (3d, mosaic), each against the CPU reference and the 3D path.
+    #[arg(long)]
+    pub(crate) compare_paths: bool,
     #[command(flatten)]
     pub(crate) view: ViewArgs,
 }
@@ -79,21 +84,104 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     prepare(&vol, Geometry::of(&vol), &a.view)?;
     let gpu = Gpu::from_env()?;
     let caps = gpu.capabilities().clone();
-    let gv = GpuVolume::new(&gpu, &vol, crate::render::parse_path(&a.path)?)?;
-    println!("path: {}", gv.texture.choice);
-    for n in &gv.texture.notes {
-        println!("note: {n}");
+    let paths: Vec<VolumePath> = if a.compare_paths {
+        let mut v = vec![VolumePath::Mosaic];
+        if gpu.tier().has_3d_textures() {
+            v.insert(0, VolumePath::Texture3d);
+        }
+        v
+    } else {
+        vec![crate::render::parse_path(&a.path)?]
+    };
+    println!(
+        "\n{:<26} {:>9} {:>9} {:>11} {:>12} {:>10} {:>10} {:>10}",
+        "run", "ms p50", "ms p95", "GPU ms p50", "samples/fr", "PSNR dB", "vs 3d dB", "GPU MB"
+    );
+    let mut runs = Vec::new();
+    // The first frame of the 3D-texture path, the reference of the others.
+    let mut first_3d: Option<Vec<u8>> = None;
+    let mut reference = None;
+    let mut footer = String::new();
+    for path in paths {
+        let m = measure(&gpu, &vol, path, a, &mut reference)?;
+        let vs_3d = match (&first_3d, &m.first) {
+            (Some(r), Some(f)) if m.layout != "3d" => Some(mobivis_bake::metrics::psnr_rgb8(f, r)),
+            _ => None,
+        };
+        if m.layout == "3d" {
+            first_3d = m.first.clone();
+        }
+        let db = |v: Option<f64>| v.map(|v| if v.is_finite() { format!("{v:.1}") } else { "inf".into() });
+        println!(
+            "{:<26} {:>9.2} {:>9.2} {:>11} {:>12.3e} {:>10} {:>10} {:>10.1}",
+            m.name,
+            percentile(&m.wall, 0.5),
+            percentile(&m.wall, 0.95),
+            if m.gpu_ms.is_empty() { "–".to_string() } else { format!("{:.2}", percentile(&m.gpu_ms, 0.5)) },
+            m.samples_per_frame,
+            db(m.psnr).unwrap_or_else(|| "–".into()),
+            db(vs_3d).unwrap_or_else(|| "–".into()),
+            m.gpu_bytes as f64 / 1e6
+        );
+        println!("  path: {}", m.choice);
+        for n in &m.notes {
+            println!("  note: {n}");
+        }
+        footer = m.footer.clone();
+        let mut run = m.json;
+        run["psnr_vs_3d"] = json!(vs_3d.map(|v| if v.is_finite() { v } else { 99.0 }));
+        runs.push(run);
     }
+    println!("{footer}, {} ({}, tier {})", caps.adapter, caps.backend, caps.tier);
+    if let Some(path) = &a.json {
+        let doc = json!({
+            "bench": "volume",
+            "adapter": {"name": caps.adapter, "backend": caps.backend, "tier": caps.tier.to_string()},
+            "input": name,
+            "runs": runs,
+        });
+        mobivis_io::atomic_write(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// What one path's frames measured.
+struct Measured {
+    name: String,
+    layout: &'static str,
+    wall: Vec<f64>,
+    gpu_ms: Vec<f64>,
+    samples_per_frame: f64,
+    psnr: Option<f64>,
+    first: Option<Vec<u8>>,
+    gpu_bytes: u64,
+    choice: String,
+    notes: Vec<String>,
+    footer: String,
+    json: serde_json::Value,
+}
+
+/// Uploads `vol` along `path` and times the frames of `a` (1° of orbit per frame).
+fn measure(
+    gpu: &Gpu,
+    vol: &Volume,
+    path: VolumePath,
+    a: &BenchVolumeArgs,
+    reference: &mut Option<Vec<u8>>,
+) -> Result<Measured> {
+    let gv = GpuVolume::new(gpu, vol, path)?;
     let geom = gv.geometry();
-    let mut p = prepare(&vol, geom, &a.view)?;
+    let mut p = prepare(vol, geom, &a.view)?;
     let base = orbit(&a.view)?;
     let aspect = p.settings.width as f32 / p.settings.height as f32;
-    let lut = gv.caster.lut_texture(&gpu, &gv.texture, &p.settings)?;
-    let target = mobivis_gpu::OffscreenTarget::new(&gpu, p.settings.width, p.settings.height, "bench frame")?;
+    let lut = gv.caster.lut_texture(gpu, &gv.texture, &p.settings)?;
+    let target = mobivis_gpu::OffscreenTarget::new(gpu, p.settings.width, p.settings.height, "bench frame")?;
     let mut wall = Vec::new();
     let mut gpu_ms = Vec::new();
     let mut samples = 0u64;
     let mut psnr = None;
+    let mut first = None;
     for i in 0..a.warmup + a.frames {
         // Timed frame k is k° around the superior axis (VTK's benchmarks
         // rotate 1° per frame); warm-up frames stay at the start.
@@ -101,11 +189,15 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
         if a.view.view.is_none() {
             p.settings.camera = Camera::orbit(vol.anatomical_axes(), geom.extent, o, a.view.ortho, aspect);
         }
-        let stats = mobivis_render::render_volume_frame(&gpu, &gv.caster, &gv.texture, &lut, &p.settings, &target)?;
-        if i == a.warmup && !a.no_reference && gv.texture.notes.iter().all(|n| !n.starts_with("downsampled")) {
-            let got = target.read(&gpu)?;
-            let want = mobivis_bake::raycast::render(&vol, &p.settings);
-            psnr = Some(mobivis_bake::metrics::psnr_rgb8(&got, &want));
+        let stats = mobivis_render::render_volume_frame(gpu, &gv.caster, &gv.texture, &lut, &p.settings, &target)?;
+        if i == a.warmup {
+            let got = target.read(gpu)?;
+            // The CPU reference of the full-resolution volume, once for every path.
+            if !a.no_reference && gv.texture.notes.iter().all(|n| !n.starts_with("downsampled")) {
+                let want = reference.get_or_insert_with(|| mobivis_bake::raycast::render(vol, &p.settings));
+                psnr = Some(mobivis_bake::metrics::psnr_rgb8(&got, want));
+            }
+            first = Some(got);
         }
         if i >= a.warmup {
             wall.push(stats.wall_ms);
@@ -119,63 +211,56 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     gpu_ms.sort_by(f64::total_cmp);
     let spf = samples as f64 / a.frames as f64;
     let s = &p.settings;
-    let step_mm = s.step;
-    println!(
-        "\n{:<14} {:>9} {:>9} {:>11} {:>12} {:>10}",
-        "run", "ms p50", "ms p95", "GPU ms p50", "samples/fr", "PSNR dB"
-    );
-    println!(
-        "{:<14} {:>9.2} {:>9.2} {:>11} {:>12.3e} {:>10}",
-        match gv.texture.layout {
-            mobivis_render::volume::VolumeLayout::Texture3d => "mobivis/3d",
-            mobivis_render::volume::VolumeLayout::Mosaic(_) => "mobivis/mosaic",
-        },
-        percentile(&wall, 0.5),
-        percentile(&wall, 0.95),
-        if gpu_ms.is_empty() { "–".to_string() } else { format!("{:.2}", percentile(&gpu_ms, 0.5)) },
-        spf,
-        psnr.map(|v| if v.is_finite() { format!("{v:.1}") } else { "inf".into() }).unwrap_or_else(|| "–".into())
-    );
-    println!(
-        "{}×{} {}, step {:.3} voxels ({step_mm:.4} mm), {} frames after {} warm-up, {} ({}, tier {})",
+    let layout = match gv.texture.layout {
+        VolumeLayout::Texture3d => "3d",
+        VolumeLayout::Mosaic(_) => "mosaic",
+    };
+    // With --compare-paths, `mobivis/PATH/FORMAT`; alone, `mobivis/PATH`.
+    let name = if a.compare_paths {
+        format!("mobivis/{layout}/{}", format!("{:?}", gv.texture.encoding.format).to_ascii_lowercase())
+    } else {
+        format!("mobivis/{layout}")
+    };
+    let footer = format!(
+        "{}×{} {}, step {:.3} voxels ({:.4} mm), {} frames after {} warm-up",
         s.width,
         s.height,
         s.mode.name(),
         s.step_voxels,
+        s.step,
         a.frames,
-        a.warmup,
-        caps.adapter,
-        caps.backend,
-        caps.tier
+        a.warmup
     );
-    if let Some(path) = &a.json {
-        let doc = json!({
-            "bench": "volume",
-            "adapter": {"name": caps.adapter, "backend": caps.backend, "tier": caps.tier.to_string()},
-            "runs": [{
-                "name": match gv.texture.layout {
-                    mobivis_render::volume::VolumeLayout::Texture3d => "mobivis/3d",
-                    mobivis_render::volume::VolumeLayout::Mosaic(_) => "mobivis/mosaic",
-                },
-                "ms_p50": percentile(&wall, 0.5),
-                "ms_p95": percentile(&wall, 0.95),
-                "gpu_ms_p50": (!gpu_ms.is_empty()).then(|| percentile(&gpu_ms, 0.5)),
-                "gpu_ms_p95": (!gpu_ms.is_empty()).then(|| percentile(&gpu_ms, 0.95)),
-                "frames": a.frames,
-                "samples_per_frame": spf,
-                "psnr_vs_reference": psnr.map(|v| if v.is_finite() { v } else { 99.0 }),
-                "width": s.width,
-                "height": s.height,
-                "input": name,
-                "mode": s.mode.name(),
-                "step_voxels": s.step_voxels,
-                "step_mm": step_mm,
-                "texture_format": format!("{:?}", gv.texture.encoding.format),
-                "gpu_bytes": gv.texture.gpu_bytes(),
-            }]
-        });
-        mobivis_io::atomic_write(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
-        println!("wrote {}", path.display());
-    }
-    Ok(())
+    let json = json!({
+        "name": name,
+        "ms_p50": percentile(&wall, 0.5),
+        "ms_p95": percentile(&wall, 0.95),
+        "gpu_ms_p50": (!gpu_ms.is_empty()).then(|| percentile(&gpu_ms, 0.5)),
+        "gpu_ms_p95": (!gpu_ms.is_empty()).then(|| percentile(&gpu_ms, 0.95)),
+        "frames": a.frames,
+        "samples_per_frame": spf,
+        "psnr_vs_reference": psnr.map(|v| if v.is_finite() { v } else { 99.0 }),
+        "width": s.width,
+        "height": s.height,
+        "mode": s.mode.name(),
+        "step_voxels": s.step_voxels,
+        "step_mm": s.step,
+        "texture_format": format!("{:?}", gv.texture.encoding.format),
+        "gpu_bytes": gv.texture.gpu_bytes(),
+        "path": gv.texture.choice,
+    });
+    Ok(Measured {
+        name,
+        layout,
+        wall,
+        gpu_ms,
+        samples_per_frame: spf,
+        psnr,
+        first,
+        gpu_bytes: gv.texture.gpu_bytes(),
+        choice: gv.texture.choice.clone(),
+        notes: gv.texture.notes.clone(),
+        footer,
+        json,
+    })
 }

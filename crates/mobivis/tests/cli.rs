@@ -762,3 +762,41 @@ fn bench_ao_writes_every_run_with_time_and_error() {
     }
     assert_eq!(doc["filters"].as_array().map(|f| f.len()), Some(5));
 }
+
+#[test]
+fn bench_volume_compares_the_paths() {
+    if !has_gpu() {
+        return;
+    }
+    let dir = scratch("benchpaths");
+    let json = dir.join("volume.json");
+    let o = mobivis(&[
+        "bench",
+        "volume",
+        "--size",
+        "64x64",
+        "--frames",
+        "2",
+        "--warmup",
+        "1",
+        "--compare-paths",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let runs = doc["runs"].as_array().unwrap();
+    let find = |prefix: &str| {
+        runs.iter()
+            .find(|r| r["name"].as_str().is_some_and(|n| n.starts_with(prefix)))
+            .unwrap_or_else(|| panic!("no {prefix}* run in {runs:?}"))
+    };
+    for prefix in ["mobivis/3d/", "mobivis/mosaic/"] {
+        let r = find(prefix);
+        assert!(r["gpu_bytes"].as_u64().is_some_and(|b| b > 0), "{prefix}");
+        assert!(r["ms_p50"].as_f64().is_some_and(|v| v > 0.0), "{prefix}");
+        assert!(r["psnr_vs_reference"].as_f64().is_some_and(|v| v >= 35.0), "{prefix}: {}", r["psnr_vs_reference"]);
+    }
+    let m = find("mobivis/mosaic/");
+    assert!(m["psnr_vs_3d"].as_f64().is_some_and(|v| v >= 40.0), "mosaic vs 3d: {}", m["psnr_vs_3d"]);
+}

@@ -86,12 +86,14 @@ impl MosaicLayout {
         // viewed as an array (splitting costs no memory).
         let (cap_x, rows_max) = (max_2d / tw, max_2d / th);
         let per_page = (cap_x * rows_max).min(dims[2].div_ceil(2));
-        let tiles_x = cap_x.min(per_page);
+        // As few rows as fit, each as short as they can be (no empty slots
+        // beyond the last row's).
+        let rows = per_page.div_ceil(cap_x.min(per_page));
+        let tiles_x = per_page.div_ceil(rows);
         let pages = dims[2].div_ceil(per_page);
         if pages > max_pages {
             return None;
         }
-        let rows = per_page.div_ceil(tiles_x);
         Some(MosaicLayout { dims, tiles_x, per_page, width: tiles_x * tw, height: rows * th, pages })
     }
 
@@ -383,6 +385,9 @@ mod tests {
         let m = MosaicLayout::fit([301, 370, 316], 2048, 256).unwrap();
         assert_eq!((m.tiles_x, m.per_page, m.pages), (6, 30, 11));
         assert!(MosaicLayout::fit([2047, 8, 8], 2048, 256).is_none());
+        // The frog in full-tier pages: 3 rows of 23 tiles, not 32 (one empty slot, not 28).
+        let m = MosaicLayout::fit([500, 470, 136], 16384, 2048).unwrap();
+        assert_eq!((m.tiles_x, m.per_page, m.pages, m.width, m.height), (23, 68, 2, 23 * 502, 3 * 472));
         assert!(MosaicLayout::fit([8, 8, 4096], 64, 100).is_none(), "114 pages of 36 tiles");
         // A 3 × 2 × 5 volume of distinct values, 2 tiles per row, 4 per page.
         // (Three per page, not four: two pages at least.)
