@@ -85,15 +85,16 @@ impl MosaicLayout {
         // makes a one-layer texture a plain 2D texture, which cannot be
         // viewed as an array (splitting costs no memory).
         let (cap_x, rows_max) = (max_2d / tw, max_2d / th);
-        let per_page = (cap_x * rows_max).min(dims[2].div_ceil(2));
-        // As few rows as fit, each as short as they can be (no empty slots
-        // beyond the last row's).
-        let rows = per_page.div_ceil(cap_x.min(per_page));
-        let tiles_x = per_page.div_ceil(rows);
-        let pages = dims[2].div_ceil(per_page);
+        let most = (cap_x * rows_max).min(dims[2].div_ceil(2));
+        let pages = dims[2].div_ceil(most);
         if pages > max_pages {
             return None;
         }
+        // The slices spread evenly over the pages; as few rows as fit, each
+        // as short as it can be (no empty slots beyond the last row's).
+        let per_page = dims[2].div_ceil(pages);
+        let rows = per_page.div_ceil(cap_x.min(per_page));
+        let tiles_x = per_page.div_ceil(rows);
         Some(MosaicLayout { dims, tiles_x, per_page, width: tiles_x * tw, height: rows * th, pages })
     }
 
@@ -378,12 +379,14 @@ mod tests {
 
     #[test]
     fn mosaic_tiles_fit_their_pages_with_borders_that_repeat_the_edge() {
-        // The CT's size in WebGL2 pages: 7 × 7 tiles of 258², 3 pages.
+        // The CT in WebGL2 pages: 3 pages (49 tiles of 258² fit one), the
+        // 108 slices spread 36 to a page in 6 rows of 6.
         let m = MosaicLayout::fit([256, 256, 108], 2048, 256).unwrap();
-        assert_eq!((m.tiles_x, m.per_page, m.pages, m.width, m.height), (7, 49, 3, 7 * 258, 7 * 258));
-        // The MRI: 6 × 5 tiles of 303 × 372 per page, 11 pages.
+        assert_eq!((m.tiles_x, m.per_page, m.pages, m.width, m.height), (6, 36, 3, 6 * 258, 6 * 258));
+        // The MRI: 11 pages (30 tiles of 303 × 372 fit one), 29 to a page in 5 rows of 6.
         let m = MosaicLayout::fit([301, 370, 316], 2048, 256).unwrap();
-        assert_eq!((m.tiles_x, m.per_page, m.pages), (6, 30, 11));
+        assert_eq!((m.tiles_x, m.per_page, m.pages), (6, 29, 11));
+        assert!(m.pages * m.per_page >= 316 && (m.pages - 1) * m.per_page < 316);
         assert!(MosaicLayout::fit([2047, 8, 8], 2048, 256).is_none());
         // The frog in full-tier pages: 3 rows of 23 tiles, not 32 (one empty slot, not 28).
         let m = MosaicLayout::fit([500, 470, 136], 16384, 2048).unwrap();
