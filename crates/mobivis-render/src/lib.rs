@@ -23,3 +23,13 @@ pub mod volume;
 
 pub use frame::{FrameStats, render_volume_frame};
 pub use volume::{VolumeRaycaster, VolumeTexture};
+
+/// Parses and validates a WGSL module with naga (every flag, no optional
+/// capabilities), panicking with the error in context: the shader unit tests.
+#[cfg(test)]
+pub(crate) fn validate_wgsl(src: &str, what: &str) {
+    let module = naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(src)));
+    naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{what}: {e:?}"));
+}

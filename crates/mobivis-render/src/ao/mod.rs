@@ -895,12 +895,7 @@ pub const DEPTH_TOLERANCE: f32 = 0.03;
 mod tests {
     use super::*;
 
-    fn validate(src: &str, what: &str) {
-        let module = naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(src)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{what}: {e:?}"));
-    }
+    use crate::validate_wgsl as validate;
 
     #[test]
     fn every_ao_shader_permutation_validates_with_naga() {

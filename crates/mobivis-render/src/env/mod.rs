@@ -444,9 +444,6 @@ fn read_cube(gpu: &Gpu, t: &FaceTargets, size: u32, mips: u32) -> Result<Cubemap
 mod tests {
     #[test]
     fn prefilter_shader_validates_with_naga() {
-        let module = naga::front::wgsl::parse_str(super::PREFILTER_WGSL).expect("WGSL parses");
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
-            .validate(&module)
-            .expect("WGSL validates without optional capabilities");
+        crate::validate_wgsl(super::PREFILTER_WGSL, "prefilter.wgsl");
     }
 }

@@ -293,14 +293,7 @@ mod tests {
                 let full = layout.attachments().to_vec();
                 let no_depth: Vec<Attachment> = full.iter().copied().filter(|a| a.name != "depth").collect();
                 for list in [full, no_depth] {
-                    let src = probe_wgsl(layout, normals, &list);
-                    let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{layout}: {e}\n{src}"));
-                    naga::valid::Validator::new(
-                        naga::valid::ValidationFlags::all(),
-                        naga::valid::Capabilities::empty(),
-                    )
-                    .validate(&module)
-                    .unwrap_or_else(|e| panic!("{layout}/{normals}: {e:?}"));
+                    crate::validate_wgsl(&probe_wgsl(layout, normals, &list), &format!("{layout}/{normals}"));
                 }
             }
         }

@@ -1206,12 +1206,7 @@ fn irradiance_coefficients(sh: &Sh9) -> Sh9 {
 mod tests {
     use super::*;
 
-    fn validate(src: &str, what: &str) {
-        let module = naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(src)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{what}: {e:?}"));
-    }
+    use crate::validate_wgsl as validate;
 
     #[test]
     fn every_scene_shader_permutation_validates_with_naga() {

@@ -293,11 +293,7 @@ mod tests {
     #[test]
     fn raycast_shader_validates_with_naga() {
         for mosaic in [false, true] {
-            let src = super::raycast_wgsl(mosaic);
-            let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}", e.emit_to_string(&src)));
-            naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
-                .validate(&module)
-                .expect("WGSL validates without optional capabilities");
+            crate::validate_wgsl(&super::raycast_wgsl(mosaic), if mosaic { "mosaic" } else { "3d" });
         }
     }
 
