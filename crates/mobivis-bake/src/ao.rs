@@ -20,17 +20,7 @@ use rayon::prelude::*;
 
 use crate::bvh::Bvh;
 
-/// How a kernel's points are placed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum KernelKind {
-    /// Poisson disc (best candidate): points at least a minimum distance apart.
-    #[default]
-    Poisson,
-    /// Independent uniform points (noise).
-    Random,
-    /// A regular spiral (a fixed pattern: banding when not rotated).
-    Fixed,
-}
+pub use mobivis_data::ao::{AoKernels, KernelKind};
 
 /// A small deterministic generator (PCG-style hash of a counter).
 fn hash01(i: u32, seed: u32) -> f32 {
@@ -300,12 +290,12 @@ pub fn access_error(img: &[f32], reference: &[Option<f32>]) -> AccessError {
 }
 
 /// The kernel data of the screen-space passes for `kind` and `n` points:
-/// points of the disc (area-even: [`poisson_disc_area`] for Poisson) and
+/// points of the disc (area-even: [`poisson_disc_area`] for Poisson),
 /// directions of the hemisphere (Malley's lift of [`disc_kernel`], whose
-/// Poisson radii carry their cells' mean heights).
-pub fn kernel(kind: KernelKind, n: usize) -> (Vec<Vec2>, Vec<Vec3>) {
+/// Poisson radii carry their cells' mean heights) and the 4 × 4 rotation tile.
+pub fn kernel(kind: KernelKind, n: usize) -> AoKernels {
     let disc = if kind == KernelKind::Poisson { poisson_disc_area(n) } else { disc_kernel(kind, n) };
-    (disc, malley_hemisphere(&disc_kernel(kind, n)))
+    AoKernels { hemisphere: malley_hemisphere(&disc_kernel(kind, n)), disc, rotations: rotation_tile(4) }
 }
 
 #[cfg(test)]

@@ -13,6 +13,7 @@
 //! Errors are typed (`thiserror`); constructors validate their inputs and
 //! never panic on user data.
 
+pub mod ao;
 pub mod camera;
 pub mod env;
 pub mod gbuffer;

@@ -21,11 +21,11 @@
 use std::path::PathBuf;
 
 use glam::{Vec2, Vec3};
-use mobivis_bake::ao::{AccessError, KernelKind, access_error, kernel, ray_traced_ao, rotation_tile};
+use mobivis_bake::ao::{AccessError, access_error, ray_traced_ao};
 use mobivis_data::mesh::{Mesh, Scene};
 use mobivis_gpu::{Gpu, test_gpu};
 use mobivis_render::ao::{
-    AoAlgorithm, AoBlur, AoDepth, AoKernel, AoKernels, AoNormals, AoRenderer, AoResolution, AoSettings, Reconstruction,
+    AoAlgorithm, AoBlur, AoDepth, AoKernels, AoNormals, AoRenderer, AoResolution, AoSettings, Reconstruction,
 };
 use mobivis_render::scene::{SceneRenderer, SceneView};
 
@@ -37,13 +37,7 @@ const W: u32 = 128;
 const H: u32 = 128;
 
 fn kernels_for(s: &AoSettings) -> AoKernels {
-    let k = match s.kernel {
-        AoKernel::Poisson => KernelKind::Poisson,
-        AoKernel::Random => KernelKind::Random,
-        AoKernel::Fixed => KernelKind::Fixed,
-    };
-    let (disc, hemisphere) = kernel(k, s.kernel_points());
-    AoKernels { hemisphere, disc, rotations: rotation_tile(4) }
+    mobivis_bake::ao::kernel(s.kernel, s.kernel_points())
 }
 
 /// A square of half-size `s` centred on `c`, normal `n` (one of the axes).
@@ -255,7 +249,7 @@ fn similar_triangles_match_the_inverse_projection() {
 #[test]
 fn every_algorithm_is_close_to_the_ray_traced_reference_on_the_bunny() {
     let Some(gpu) = test_gpu() else { return };
-    let Some(dir) = data_dir() else { return };
+    let Some(dir) = data_dir("meshes") else { return };
     let scene = mobivis_io::read_mesh(&dir.join("meshes/bunny00.off"), &Default::default()).unwrap();
     let renderer = SceneRenderer::new(&gpu, &scene, None).unwrap();
     let b = scene.bounds();

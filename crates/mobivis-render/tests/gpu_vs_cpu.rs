@@ -13,6 +13,9 @@ use mobivis_gpu::{Gpu, OffscreenTarget, test_gpu};
 use mobivis_render::volume::VolumePath;
 use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame};
 
+#[path = "support/data.rs"]
+mod data;
+
 const PSNR_MIN: f64 = 35.0;
 
 fn settings(vol: &Volume, mode: RenderMode, camera: Camera, size: u32, jitter: bool) -> RaycastSettings {
@@ -283,14 +286,7 @@ fn real_volumes_render_through_the_mosaic_without_downsampling() {
     // the CPU reference and, where a 3D texture holds the volume, against it.
     let Some(gpu) = test_gpu() else { return };
     let Some(caster) = caster(&gpu) else { return };
-    let dir = std::env::var_os("MOBIVIS_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
-    if !dir.join("volumes").is_dir() {
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "MOBIVIS_DATA is required when CI=true");
-        eprintln!("skipped real volumes: MOBIVIS_DATA not found");
-        return;
-    }
+    let Some(dir) = data::data_dir("volumes") else { return };
     for file in ["volumes/cranium_ct.nhdr", "volumes/frog_tissues.vti"] {
         let vol = mobivis_io::read_volume(&dir.join(file), &Default::default()).unwrap();
         let tex = VolumeTexture::upload_path(&gpu, &vol, VolumePath::Mosaic).unwrap();

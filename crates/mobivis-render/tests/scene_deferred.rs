@@ -35,7 +35,7 @@ fn environment() -> SceneEnvironment {
 
 fn models() -> Vec<(String, Scene)> {
     let mut out = vec![("spheres".to_string(), mobivis_data::synthetic::material_spheres())];
-    if let Some(dir) = data_dir() {
+    if let Some(dir) = data_dir("meshes") {
         let m = dir.join("meshes");
         let opts = mobivis_io::MeshOptions { teapot_subdivisions: 8, ..Default::default() };
         for f in [

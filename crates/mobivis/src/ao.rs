@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use mobivis_bake::ao::{AccessError, KernelKind, access_error, kernel, ray_traced_ao, rotation_tile};
+use mobivis_bake::ao::{AccessError, access_error, ray_traced_ao};
 use mobivis_data::mesh::Scene;
 use mobivis_gpu::{Gpu, OffscreenTarget};
 use mobivis_render::ao::{
@@ -121,10 +121,7 @@ impl AoSwitches {
             s.kernel = parse::<AoKernel>("--kernel", k)?;
         }
         if let Some(r) = &self.res {
-            s.resolution = parse::<AoResolution>("--res", r)?;
-            if self.blur_radius.is_none() {
-                s.blur_radius = AoSettings::default_blur_radius(s.resolution);
-            }
+            s = s.at_resolution(parse::<AoResolution>("--res", r)?);
         }
         if let Some(b) = &self.blur {
             s.blur = parse::<AoBlur>("--blur", b)?;
@@ -154,13 +151,7 @@ pub(crate) const PROGRESSIVE_FRAMES: u32 = 8;
 
 /// The precomputed kernel data of `s` (`mobivis_bake::ao`).
 pub(crate) fn kernels_for(s: &AoSettings) -> AoKernels {
-    let kind = match s.kernel {
-        AoKernel::Poisson => KernelKind::Poisson,
-        AoKernel::Random => KernelKind::Random,
-        AoKernel::Fixed => KernelKind::Fixed,
-    };
-    let (disc, hemisphere) = kernel(kind, s.kernel_points());
-    AoKernels { hemisphere, disc, rotations: rotation_tile(4) }
+    mobivis_bake::ao::kernel(s.kernel, s.kernel_points())
 }
 
 /// The loaded model, its view and the AO radius.
@@ -379,9 +370,8 @@ pub(crate) fn run_bench(a: &BenchAoArgs) -> Result<()> {
             if let Some(n) = a.samples {
                 x.samples = n;
             }
-            if let Some(r) = &res {
-                x.resolution = *r;
-                x.blur_radius = AoSettings::default_blur_radius(*r);
+            if let Some(r) = res {
+                x = x.at_resolution(r);
             }
             x.validate().map_err(bad)?;
             Ok(x)

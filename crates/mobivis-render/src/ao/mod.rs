@@ -88,17 +88,10 @@ named! {
     }
 }
 
-named! {
-    /// How sample points are placed.
-    AoKernel, "kernel" {
-        /// The precomputed Poisson-disc kernel (and its Malley lift), rotated by the 4 × 4 tile.
-        Poisson => "poisson",
-        /// Fresh pseudo-random points at every pixel (noise).
-        Random => "random",
-        /// One fixed pattern everywhere (banding).
-        Fixed => "fixed",
-    }
-}
+/// Sampling kernels computed offline (`mobivis_bake::ao::kernel`) and uploaded as data.
+pub use mobivis_data::ao::AoKernels;
+/// How sample points are placed (the kernel kinds of `mobivis_bake::ao`).
+pub use mobivis_data::ao::KernelKind as AoKernel;
 
 named! {
     /// The resolution AO is computed at.
@@ -264,6 +257,11 @@ impl AoSettings {
         }
     }
 
+    /// These settings at `resolution`, with that resolution's filter radius.
+    pub fn at_resolution(self, resolution: AoResolution) -> Self {
+        AoSettings { resolution, blur_radius: Self::default_blur_radius(resolution), ..self }
+    }
+
     /// The filter radius of each resolution: the naive full-resolution
     /// filter's, and at reduced resolution the one that measured closest to
     /// the ray-traced reference (`mobivis bench ao`).
@@ -331,17 +329,6 @@ impl fmt::Display for AoSettings {
 
 /// The most kernel points the uniform holds.
 pub const MAX_KERNEL: usize = 32;
-
-/// Sampling kernels computed offline (`mobivis_bake::ao`) and uploaded as data.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AoKernels {
-    /// Unit directions around +Z (cosine-distributed: Malley's lift of `disc`).
-    pub hemisphere: Vec<Vec3>,
-    /// Points of the unit disc.
-    pub disc: Vec<Vec2>,
-    /// The 16 angles (radians) of the 4 × 4 rotation tile, row by row.
-    pub rotations: Vec<f32>,
-}
 
 /// How long the two submissions of one AO frame took (wall clock, waited for).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
