@@ -161,7 +161,12 @@ impl Ctx<'_> {
 
 /// Renders `vol` with `settings` on the CPU: RGBA8, rows top to bottom.
 pub fn render(vol: &Volume, settings: &RaycastSettings) -> Vec<u8> {
-    let range = vol.range();
+    render_in_range(vol, settings, vol.range())
+}
+
+/// [`render`] with the transfer function spread over `range` instead of
+/// the volume's own (a decoded compressed volume keeps its source's range).
+pub fn render_in_range(vol: &Volume, settings: &RaycastSettings, range: (f32, f32)) -> Vec<u8> {
     let span = (range.1 - range.0).max(1e-20);
     let d = vol.dims();
     let ctx = Ctx {

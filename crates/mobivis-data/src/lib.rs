@@ -17,6 +17,7 @@ pub mod ao;
 pub mod camera;
 pub mod env;
 pub mod gbuffer;
+pub mod gpu_volume;
 pub mod mesh;
 pub mod synthetic;
 pub mod texel;

@@ -53,8 +53,12 @@ impl Tier {
     /// the adapter has them; compressed formats follow the adapter.
     pub fn features(self, adapter: wgpu::Features) -> wgpu::Features {
         use wgpu::Features as F;
-        let mut wanted =
-            F::TIMESTAMP_QUERY | F::TEXTURE_COMPRESSION_BC | F::TEXTURE_COMPRESSION_ETC2 | F::TEXTURE_COMPRESSION_ASTC;
+        let mut wanted = F::TIMESTAMP_QUERY
+            | F::TEXTURE_COMPRESSION_BC
+            | F::TEXTURE_COMPRESSION_BC_SLICED_3D
+            | F::TEXTURE_COMPRESSION_ETC2
+            | F::TEXTURE_COMPRESSION_ASTC
+            | F::TEXTURE_COMPRESSION_ASTC_SLICED_3D;
         if self == Tier::Full {
             wanted |= F::TEXTURE_FORMAT_16BIT_NORM | F::FLOAT32_FILTERABLE;
         }

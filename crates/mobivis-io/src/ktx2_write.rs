@@ -197,13 +197,20 @@ fn kvd() -> Vec<u8> {
 
 /// Assembles a file from the packed bytes of each level (level 0 first).
 fn container(format: Ktx2Format, width: u32, height: u32, faces: u32, levels: &[Vec<u8>]) -> Vec<u8> {
+    let header = [format.vk_format(), format.type_size(), width, height, 0, 0, faces, levels.len() as u32, 0];
+    assemble(header, &dfd(format), lcm(format.texel_bytes() as usize, 4), levels)
+}
+
+/// Assembles a file from its header words (`vkFormat`, `typeSize`,
+/// `pixelWidth`, `pixelHeight`, `pixelDepth`, `layerCount`, `faceCount`,
+/// `levelCount`, `supercompressionScheme`), its DFD and the bytes of each
+/// level (level 0 first), each level aligned to `align`.
+pub(crate) fn assemble(header: [u32; 9], dfd: &[u8], align: usize, levels: &[Vec<u8>]) -> Vec<u8> {
     let n = levels.len();
-    let dfd = dfd(format);
     let kvd = kvd();
     let level_index_at = 80;
     let dfd_at = level_index_at + 24 * n;
     let kvd_at = dfd_at + dfd.len();
-    let align = lcm(format.texel_bytes() as usize, 4);
     // Offsets: smallest level first in the file.
     let mut offsets = vec![0usize; n];
     let mut end = kvd_at + kvd.len();
@@ -214,7 +221,6 @@ fn container(format: Ktx2Format, width: u32, height: u32, faces: u32, levels: &[
     }
     let mut out = Vec::with_capacity(end);
     out.extend([0xab, b'K', b'T', b'X', b' ', b'2', b'0', 0xbb, b'\r', b'\n', 0x1a, b'\n']);
-    let header = [format.vk_format(), format.type_size(), width, height, 0, 0, faces, n as u32, 0];
     header.iter().for_each(|w| out.extend(w.to_le_bytes()));
     for w in [dfd_at as u32, dfd.len() as u32, kvd_at as u32, kvd.len() as u32] {
         out.extend(w.to_le_bytes());
@@ -225,7 +231,7 @@ fn container(format: Ktx2Format, width: u32, height: u32, faces: u32, levels: &[
             out.extend(v.to_le_bytes());
         }
     }
-    out.extend(&dfd);
+    out.extend(dfd);
     out.extend(&kvd);
     for m in (0..n).rev() {
         out.resize(offsets[m], 0); // mipPadding
@@ -234,7 +240,7 @@ fn container(format: Ktx2Format, width: u32, height: u32, faces: u32, levels: &[
     out
 }
 
-fn lcm(a: usize, b: usize) -> usize {
+pub(crate) fn lcm(a: usize, b: usize) -> usize {
     let gcd = |mut a: usize, mut b: usize| {
         while b != 0 {
             (a, b) = (b, a % b);

@@ -115,6 +115,7 @@ mod ktx2_read;
 mod ktx2_write;
 mod mesh;
 mod metaimage;
+mod mvol;
 mod nifti;
 mod nrrd;
 mod png;
@@ -140,6 +141,7 @@ pub use mesh::{
 };
 pub use mobivis_data::Volume;
 pub use mobivis_data::texel::{RGB9E5_MAX, pack_f16, pack_rg11b10, pack_rgb9e5, unpack_rg11b10, unpack_rgb9e5};
+pub use mvol::{MVOL_FORMAT, MVOL_VERSION, MvolSource, is_mvol, read_mvol, vk_format, write_mvol};
 pub use png::{atomic_write, write_png};
 
 /// How to read a volume or an environment map.

@@ -8,10 +8,11 @@ use mobivis_data::{Camera, Orbit, Volume, synthetic};
 use mobivis_gpu::Gpu;
 use serde_json::json;
 
-use mobivis_render::volume::{VolumeLayout, VolumePath};
+use mobivis_data::gpu_volume::{Compress, TexelFormat, VolumeCodec, VolumeRequest};
+use mobivis_render::volume::{VolumeLayout, VolumePath, volume_caps};
 
 use crate::errors::bad;
-use crate::render::{GpuVolume, InputArgs, describe, load};
+use crate::render::{GpuVolume, InputArgs, VolumeGpuArgs, describe, load};
 use crate::view::{Geometry, ViewArgs, orbit, prepare};
 
 /// Options of `mobivis bench volume`.
@@ -32,10 +33,10 @@ pub(crate) struct BenchVolumeArgs {
     /// Skip the PSNR of the first frame against the CPU reference.
     #[arg(long)]
     pub(crate) no_reference: bool,
-    /// Texture layout on the GPU: auto, 3d or mosaic.
-    #[arg(long, default_value = "auto")]
-    pub(crate) path: String,
-    /// Measure every path the adapter has (3d, mosaic), each against the CPU reference and the 3D path.
+    #[command(flatten)]
+    pub(crate) gpu: VolumeGpuArgs,
+    /// Measure every path the adapter has (3d, mosaic) × every texel format it samples there (uncompressed and each
+    /// block format), each against the CPU reference and the uncompressed 3D path.
     #[arg(long)]
     pub(crate) compare_paths: bool,
     #[command(flatten)]
@@ -84,36 +85,57 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     prepare(&vol, Geometry::of(&vol), &a.view)?;
     let gpu = Gpu::from_env()?;
     let caps = gpu.capabilities().clone();
-    let paths: Vec<VolumePath> = if a.compare_paths {
-        let mut v = vec![VolumePath::Mosaic];
+    let asked = a.gpu.request()?;
+    let requests: Vec<VolumeRequest> = if a.compare_paths {
+        let vc = volume_caps(&gpu);
+        let mut paths = vec![VolumePath::Mosaic];
         if gpu.tier().has_3d_textures() {
-            v.insert(0, VolumePath::Texture3d);
+            paths.insert(0, VolumePath::Texture3d);
+        }
+        let mut v = vec![];
+        for path in paths {
+            v.push(VolumeRequest { path, compress: Compress::None, ..asked });
+            for c in VolumeCodec::ALL {
+                let ok = if path == VolumePath::Mosaic { vc.has(c) } else { vc.has_3d(c) };
+                if ok {
+                    v.push(VolumeRequest { path, compress: Compress::Codec(c), ..asked });
+                }
+            }
         }
         v
     } else {
-        vec![crate::render::parse_path(&a.path)?]
+        vec![asked]
     };
     println!(
-        "\n{:<26} {:>9} {:>9} {:>11} {:>12} {:>10} {:>10} {:>10}",
-        "run", "ms p50", "ms p95", "GPU ms p50", "samples/fr", "PSNR dB", "vs 3d dB", "GPU MB"
+        "\n{:<26} {:>9} {:>9} {:>11} {:>12} {:>8} {:>9} {:>8} {:>8} {:>6}",
+        "run", "ms p50", "ms p95", "GPU ms p50", "samples/fr", "PSNR dB", "vs 3d dB", "vs unc.", "GPU MB", "ratio"
     );
     let mut runs = Vec::new();
-    // The first frame of the 3D-texture path, the reference of the others.
+    // The first frame of the uncompressed 3D-texture path, and of each
+    // path's uncompressed run: the references of the others.
     let mut first_3d: Option<Vec<u8>> = None;
+    let mut first_plain: Option<Vec<u8>> = None;
     let mut reference = None;
     let mut footer = String::new();
-    for path in paths {
-        let m = measure(&gpu, &vol, path, a, &mut reference)?;
-        let vs_3d = match (&first_3d, &m.first) {
-            (Some(r), Some(f)) if m.layout != "3d" => Some(mobivis_bake::metrics::psnr_rgb8(f, r)),
+    for req in &requests {
+        let m = measure(&gpu, &vol, req, a, &mut reference)?;
+        let block = matches!(m.format, TexelFormat::Block(_));
+        let psnr_to = |r: &Option<Vec<u8>>| match (r, &m.first) {
+            (Some(r), Some(f)) => Some(mobivis_bake::metrics::psnr_rgb8(f, r)),
             _ => None,
         };
-        if m.layout == "3d" {
-            first_3d = m.first.clone();
+        let vs_3d = if m.layout == "3d" && !block { None } else { psnr_to(&first_3d) };
+        let vs_plain = if block { psnr_to(&first_plain) } else { None };
+        if !block {
+            first_plain = m.first.clone();
+            if m.layout == "3d" {
+                first_3d = m.first.clone();
+            }
         }
         let db = |v: Option<f64>| v.map(|v| if v.is_finite() { format!("{v:.1}") } else { "inf".into() });
+        let ratio = vol.byte_size() as f64 / m.gpu_bytes as f64;
         println!(
-            "{:<26} {:>9.2} {:>9.2} {:>11} {:>12.3e} {:>10} {:>10} {:>10.1}",
+            "{:<26} {:>9.2} {:>9.2} {:>11} {:>12.3e} {:>8} {:>9} {:>8} {:>8.1} {:>6.2}",
             m.name,
             percentile(&m.wall, 0.5),
             percentile(&m.wall, 0.95),
@@ -121,15 +143,20 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
             m.samples_per_frame,
             db(m.psnr).unwrap_or_else(|| "–".into()),
             db(vs_3d).unwrap_or_else(|| "–".into()),
-            m.gpu_bytes as f64 / 1e6
+            db(vs_plain).unwrap_or_else(|| "–".into()),
+            m.gpu_bytes as f64 / 1e6,
+            ratio
         );
         println!("  path: {}", m.choice);
         for n in &m.notes {
             println!("  note: {n}");
         }
         footer = m.footer.clone();
+        let finite = |v: Option<f64>| v.map(|v| if v.is_finite() { v } else { 99.0 });
         let mut run = m.json;
-        run["psnr_vs_3d"] = json!(vs_3d.map(|v| if v.is_finite() { v } else { 99.0 }));
+        run["psnr_vs_3d"] = json!(finite(vs_3d));
+        run["psnr_vs_uncompressed"] = json!(finite(vs_plain));
+        run["compression_ratio"] = json!(ratio);
         runs.push(run);
     }
     println!("{footer}, {} ({}, tier {})", caps.adapter, caps.backend, caps.tier);
@@ -150,6 +177,7 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
 struct Measured {
     name: String,
     layout: &'static str,
+    format: TexelFormat,
     wall: Vec<f64>,
     gpu_ms: Vec<f64>,
     samples_per_frame: f64,
@@ -166,11 +194,11 @@ struct Measured {
 fn measure(
     gpu: &Gpu,
     vol: &Volume,
-    path: VolumePath,
+    req: &VolumeRequest,
     a: &BenchVolumeArgs,
     reference: &mut Option<Vec<u8>>,
 ) -> Result<Measured> {
-    let gv = GpuVolume::new(gpu, vol, path)?;
+    let gv = GpuVolume::new(gpu, vol, req, None)?;
     let geom = gv.geometry();
     let mut p = prepare(vol, geom, &a.view)?;
     let base = orbit(&a.view)?;
@@ -217,7 +245,7 @@ fn measure(
     };
     // With --compare-paths, `mobivis/PATH/FORMAT`; alone, `mobivis/PATH`.
     let name = if a.compare_paths {
-        format!("mobivis/{layout}/{}", format!("{:?}", gv.texture.encoding.format).to_ascii_lowercase())
+        format!("mobivis/{layout}/{}", gv.texture.texel_format.name())
     } else {
         format!("mobivis/{layout}")
     };
@@ -252,6 +280,7 @@ fn measure(
     Ok(Measured {
         name,
         layout,
+        format: gv.texture.texel_format,
         wall,
         gpu_ms,
         samples_per_frame: spf,

@@ -2,6 +2,7 @@
 //! work lives in the libraries.
 
 mod ao;
+mod bake_volume;
 mod bench;
 mod demo;
 mod env;
@@ -66,6 +67,9 @@ enum Command {
 enum BakeWhat {
     /// SH9 irradiance, Lambert / Phong / GGX prefiltered cubes and the DFG table, as KTX2 + manifest.json.
     Env(env::BakeEnvArgs),
+    /// A GPU-ready volume (NAME.mvol: KTX2 texels + manifest.json) for a target device: layout, bits, block
+    /// compression and resolution chosen under its memory budget.
+    Volume(Box<bake_volume::BakeVolumeArgs>),
 }
 
 #[derive(Debug, Subcommand)]
@@ -97,6 +101,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info { json } => info::run(json),
         Command::Bake { what: BakeWhat::Env(a) } => env::run_bake(&a),
+        Command::Bake { what: BakeWhat::Volume(a) } => bake_volume::run(&a),
         Command::Render { what: RenderWhat::Volume(a) } => render::run(&a),
         Command::Render { what: RenderWhat::Env(a) } => env::run_render(&a),
         Command::Render { what: RenderWhat::Scene(a) } => scene::run_render(&a),

@@ -3,8 +3,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
+use mobivis_data::gpu_volume::{Compress, SliceCodec, TexelFormat, VolumeAsset, VolumeCodec, VolumeRequest};
 use mobivis_data::{RaycastSettings, Volume};
-use mobivis_gpu::{Gpu, OffscreenTarget};
+use mobivis_gpu::{Gpu, GpuError, OffscreenTarget};
 use mobivis_io::{RawParams, ReadOptions};
 use mobivis_render::frame::FrameStats;
 use mobivis_render::volume::VolumePath;
@@ -36,6 +37,33 @@ pub(crate) struct InputArgs {
     /// Refuse volumes whose voxels need more than this many MiB.
     #[arg(long, default_value_t = 4096)]
     pub(crate) max_memory_mb: u64,
+}
+
+/// Loads the input: a volume, or a baked `.mvol` asset with its voxels
+/// decoded on the CPU (for the view, the CPU reference and adapters that
+/// cannot sample the baked layout).
+pub(crate) fn load_input(a: &InputArgs) -> Result<(Volume, Option<VolumeAsset>)> {
+    if !mobivis_io::is_mvol(&a.input) {
+        return Ok((load(a)?, None));
+    }
+    if a.raw_dims.is_some() || a.raw_type.is_some() {
+        return Err(bad(format!("{}: a baked volume needs no --raw-* options", a.input.display())));
+    }
+    let (asset, source) = mobivis_io::read_mvol(&a.input)?;
+    let codec = match asset.plan.format {
+        TexelFormat::Block(c) => codecs(c),
+        _ => None,
+    };
+    let vol = asset.decode(codec.as_deref()).map_err(|e| bad(format!("{}: {e}", a.input.display())))?;
+    let [x, y, z] = source.dims;
+    println!(
+        "baked from {} ({x}×{y}×{z} {}): {} — {}",
+        source.name,
+        source.voxel_type,
+        asset.plan.format.name(),
+        asset.plan.choice
+    );
+    Ok((vol, Some(asset)))
 }
 
 /// Loads the volume the input options name.
@@ -89,15 +117,50 @@ pub(crate) struct RenderVolumeArgs {
     /// Render with the CPU reference ray caster instead of the GPU.
     #[arg(long)]
     pub(crate) cpu: bool,
+    #[command(flatten)]
+    pub(crate) gpu: VolumeGpuArgs,
+}
+
+/// How a volume goes on the GPU.
+#[derive(Debug, Clone, clap::Args)]
+pub(crate) struct VolumeGpuArgs {
     /// Texture layout on the GPU: auto (a 3D texture where it holds the volume, else a mosaic of 2D slices), 3d or
     /// mosaic.
     #[arg(long, default_value = "auto")]
     pub(crate) path: String,
+    /// Block compression of the slices: auto (only when full precision and 8 bits are over the budget), none, bc4,
+    /// bc1 (Vulkan), etc2, eac, astc4x4, astc6x6, astc8x8 (GL backend; the mobile formats).
+    #[arg(long, default_value = "auto", value_name = "FORMAT")]
+    pub(crate) compress: String,
+    /// GPU memory budget for the volume texture in MB (default: 2048, 256 under MOBIVIS_TIER=mobile, 128 under
+    /// minimal); over it the volume is stored with fewer bits, compressed or downsampled, and a note says so.
+    #[arg(long, value_name = "MB")]
+    pub(crate) gpu_memory: Option<u64>,
+}
+
+impl VolumeGpuArgs {
+    /// The request these options make (checked before the GPU is opened).
+    pub(crate) fn request(&self) -> Result<VolumeRequest> {
+        let path = parse_path(&self.path)?;
+        let compress: Compress = self.compress.parse().map_err(|e: String| bad(format!("--compress: {e}")))?;
+        let budget = match self.gpu_memory {
+            Some(0) => return Err(bad("--gpu-memory must be at least 1 MB")),
+            Some(mb) if mb > 1 << 24 => return Err(bad("--gpu-memory: at most 16777216 MB")),
+            Some(mb) => Some(mb << 20),
+            None => None,
+        };
+        Ok(VolumeRequest { path, compress, budget })
+    }
 }
 
 /// Parses `--path`.
 pub(crate) fn parse_path(s: &str) -> Result<VolumePath> {
     s.parse().map_err(|e: String| bad(format!("--path: {e}")))
+}
+
+/// The encoder of a block format (etcpak or astcenc, behind our trait).
+pub(crate) fn codecs(c: VolumeCodec) -> Option<Box<dyn SliceCodec>> {
+    Some(mobivis_bake::compress::slice_codec(c))
 }
 
 /// A one-line description of a volume.
@@ -115,9 +178,26 @@ pub(crate) struct GpuVolume {
 }
 
 impl GpuVolume {
-    pub(crate) fn new(gpu: &Gpu, vol: &Volume, path: VolumePath) -> Result<Self> {
+    /// Uploads `asset` where given and the adapter samples it, else plans
+    /// `vol` for `req` (with a note when a baked asset had to be re-planned).
+    pub(crate) fn new(gpu: &Gpu, vol: &Volume, req: &VolumeRequest, asset: Option<&VolumeAsset>) -> Result<Self> {
         let caster = VolumeRaycaster::new(gpu)?;
-        let texture = VolumeTexture::upload_path(gpu, vol, path)?;
+        let texture = match asset.map(|a| VolumeTexture::from_asset(gpu, a)) {
+            Some(Ok(mut t)) => {
+                t.choice = format!("baked: {}", t.choice);
+                t
+            }
+            Some(Err(GpuError::Unsupported(why))) => {
+                let mut t = VolumeTexture::upload_with(gpu, vol, req, &codecs)?;
+                t.notes.insert(
+                    0,
+                    format!("the baked layout does not suit this adapter ({why}): re-planned from its voxels"),
+                );
+                t
+            }
+            Some(Err(e)) => return Err(e.into()),
+            None => VolumeTexture::upload_with(gpu, vol, req, &codecs)?,
+        };
         Ok(GpuVolume { caster, texture })
     }
 
@@ -155,22 +235,23 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
     if a.output.extension().is_none_or(|e| !e.eq_ignore_ascii_case("png")) {
         return Err(bad(format!("{}: the output must be a .png file", a.output.display())));
     }
-    let vol = load(&a.input)?;
+    let (vol, asset) = load_input(&a.input)?;
     println!("{}", describe(&file_name(&a.input.input), &vol));
     // Options are checked before the GPU is touched, so a bad flag is a bad
     // flag on every device; a downsampled upload re-derives the geometry.
     let mut p = prepare(&vol, Geometry::of(&vol), &a.view)?;
-    let path = parse_path(&a.path)?;
+    let req = a.gpu.request()?;
     let pixels = if a.cpu {
         let t = std::time::Instant::now();
-        let px = mobivis_bake::raycast::render(&vol, &p.settings);
+        let range = asset.as_ref().map_or(vol.range(), |a| a.range);
+        let px = mobivis_bake::raycast::render_in_range(&vol, &p.settings, range);
         println!("cpu reference: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
         px
     } else {
         let gpu = Gpu::from_env()?;
         let c = gpu.capabilities();
         println!("gpu: {} ({}, tier {})", c.adapter, c.backend, c.tier);
-        let gv = GpuVolume::new(&gpu, &vol, path)?;
+        let gv = GpuVolume::new(&gpu, &vol, &req, asset.as_ref())?;
         println!("path: {}", gv.texture.choice);
         for n in &gv.texture.notes {
             println!("note: {n}");

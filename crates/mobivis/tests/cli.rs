@@ -800,3 +800,183 @@ fn bench_volume_compares_the_paths() {
     let m = find("mobivis/mosaic/");
     assert!(m["psnr_vs_3d"].as_f64().is_some_and(|v| v >= 40.0), "mosaic vs 3d: {}", m["psnr_vs_3d"]);
 }
+
+/// A raw u8 fixture of `d` voxels: a bright ball in a ramp.
+fn raw_fixture(path: &Path, d: [u32; 3]) {
+    let mut v = Vec::with_capacity((d[0] * d[1] * d[2]) as usize);
+    for z in 0..d[2] {
+        for y in 0..d[1] {
+            for x in 0..d[0] {
+                let c = |i: u32, n: u32| (i as f32 + 0.5) / n as f32 - 0.5;
+                let r = (c(x, d[0]).powi(2) + c(y, d[1]).powi(2) + c(z, d[2]).powi(2)).sqrt();
+                v.push(if r < 0.3 { 200 + (x % 7) as u8 * 8 } else { (x * 3 + y + z) as u8 % 90 });
+            }
+        }
+    }
+    std::fs::write(path, v).unwrap();
+}
+
+#[test]
+fn baked_volumes_render_like_their_source_and_corruption_is_a_clear_error() {
+    if !has_gpu() {
+        return;
+    }
+    let dir = scratch("mvol");
+    let raw = dir.join("ball.raw");
+    raw_fixture(&raw, [40, 36, 30]);
+    let rawargs = ["--raw-dims", "40,36,30", "--raw-type", "u8"];
+    let r = |extra: &[&str]| {
+        let mut a = vec!["render", "volume"];
+        a.extend_from_slice(extra);
+        mobivis(&a)
+    };
+    let exact = ["--mode", "mip", "--ortho", "--view", "+z"];
+    // Uncompressed for this adapter: the exact MIP of the asset is the source's.
+    let plain = dir.join("plain.mvol");
+    let o = mobivis(
+        &[
+            &["bake", "volume", raw.to_str().unwrap()][..],
+            &rawargs,
+            &["--target", "gpu", "--compress", "none", "-o", plain.to_str().unwrap()],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (a, b) = (dir.join("a.png"), dir.join("b.png"));
+    let o = r(&[&[raw.to_str().unwrap()][..], &rawargs, &exact, &["-o", a.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = r(&[&[plain.to_str().unwrap()][..], &exact, &["-o", b.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("path: baked: "), "{}", String::from_utf8_lossy(&o.stdout));
+    let (ia, ib) = (read_png(&a), read_png(&b));
+    let worst = ia.pixels().zip(ib.pixels()).map(|(p, q)| p[0].abs_diff(q[0])).max().unwrap();
+    assert!(worst <= 1, "the baked asset's exact MIP differs from the source's by {worst}");
+    // Block-compressed for a phone: the GPU frame against the CPU reference of the decoded asset.
+    let phone = dir.join("phone.mvol");
+    let o = mobivis(
+        &[
+            &["bake", "volume", raw.to_str().unwrap()][..],
+            &rawargs,
+            &["--compress", "eac", "-o", phone.to_str().unwrap()],
+        ]
+        .concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(phone.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(m["texel_format"], "eac");
+    let (g, c) = (dir.join("g.png"), dir.join("c.png"));
+    let view = ["--size", "64x64", "--mode", "composite"];
+    let o = r(&[&[phone.to_str().unwrap()][..], &view, &["-o", g.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = r(&[&[phone.to_str().unwrap()][..], &view, &["--cpu", "-o", c.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let db = mobivis_bake::metrics::psnr_rgb8(read_png(&g).as_raw(), read_png(&c).as_raw());
+    assert!(db >= 35.0, "baked EAC on the GPU vs the CPU decoder: {db:.1} dB");
+    // A corrupted asset: exit 2, one line naming the file, no output.
+    let bad = dir.join("bad.mvol");
+    std::fs::create_dir_all(&bad).unwrap();
+    for f in ["manifest.json", "texels.ktx2"] {
+        std::fs::copy(phone.join(f), bad.join(f)).unwrap();
+    }
+    let mut t = std::fs::read(bad.join("texels.ktx2")).unwrap();
+    let n = t.len();
+    t[n / 2 + 40] ^= 1;
+    std::fs::write(bad.join("texels.ktx2"), &t).unwrap();
+    let out = dir.join("bad.png");
+    assert_bad_input(&["render", "volume", bad.to_str().unwrap(), "-o", out.to_str().unwrap()], &out);
+    let e = stderr(&r(&[bad.to_str().unwrap(), "-o", out.to_str().unwrap()]));
+    assert!(e.contains("texels.ktx2") && e.contains("corrupted"), "{e}");
+    std::fs::write(bad.join("texels.ktx2"), &t[..n - 64]).unwrap();
+    assert_bad_input(&["render", "volume", bad.to_str().unwrap(), "-o", out.to_str().unwrap()], &out);
+    // The output must be an .mvol folder; an unknown target is refused.
+    let not = dir.join("x.ktx2");
+    assert_bad_input(
+        &[&["bake", "volume", raw.to_str().unwrap()][..], &rawargs, &["-o", not.to_str().unwrap()]].concat(),
+        &not,
+    );
+    let tgt = dir.join("t.mvol");
+    assert_bad_input(
+        &[
+            &["bake", "volume", raw.to_str().unwrap()][..],
+            &rawargs,
+            &["--target", "fridge", "-o", tgt.to_str().unwrap()],
+        ]
+        .concat(),
+        &tgt,
+    );
+}
+
+#[test]
+fn a_volume_over_the_budget_still_renders_and_says_what_was_reduced() {
+    if !has_gpu() {
+        return;
+    }
+    let dir = scratch("budget");
+    let raw = dir.join("ball.raw");
+    raw_fixture(&raw, [128, 128, 96]);
+    let out = dir.join("o.png");
+    let run = |extra: &[&str]| {
+        let o = mobivis(
+            &[
+                &[
+                    "render",
+                    "volume",
+                    raw.to_str().unwrap(),
+                    "--raw-dims",
+                    "128,128,96",
+                    "--raw-type",
+                    "u8",
+                    "--size",
+                    "48x48",
+                    "-o",
+                    out.to_str().unwrap(),
+                ][..],
+                extra,
+            ]
+            .concat(),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    // 1.5 MB of voxels in 1 MB, uncompressed: downsampled, and a note says so.
+    let s = run(&["--gpu-memory", "1", "--compress", "none"]);
+    assert!(s.contains("note: downsampled 128×128×96 → ") && s.contains("budget of 1.0 MB"), "{s}");
+    // Compression where the adapter has a block format: full resolution, and the choice says why.
+    let s = run(&["--gpu-memory", "1"]);
+    if !s.contains("note: downsampled") {
+        assert!(s.contains(":1 over 8 bits") && s.contains("fits 1.0 MB"), "{s}");
+    }
+    assert_bad_input(
+        &[
+            "render",
+            "volume",
+            raw.to_str().unwrap(),
+            "--raw-dims",
+            "128,128,96",
+            "--raw-type",
+            "u8",
+            "--gpu-memory",
+            "0",
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        &dir.join("none.png"),
+    );
+    assert_bad_input(
+        &[
+            "render",
+            "volume",
+            raw.to_str().unwrap(),
+            "--raw-dims",
+            "128,128,96",
+            "--raw-type",
+            "u8",
+            "--compress",
+            "zip",
+            "-o",
+            dir.join("z.png").to_str().unwrap(),
+        ],
+        &dir.join("z.png"),
+    );
+}

@@ -3,11 +3,13 @@
 mod texture;
 
 pub use texture::{
-    MosaicLayout, TextureEncoding, VolumeLayout, VolumePath, VolumeTexture, choose_encoding, fit_factors, mosaic_layers,
+    MosaicLayout, TextureEncoding, VolumeLayout, VolumePath, VolumeTexture, default_budget, mosaic_layers, plan,
+    volume_caps, wgpu_format,
 };
 
 use bytemuck::{Pod, Zeroable};
 use mobivis_data::RaycastSettings;
+use mobivis_data::gpu_volume::TexelFormat;
 use mobivis_data::raycast::{LUT_SIZE, gradient_epsilon};
 use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
 
@@ -20,14 +22,15 @@ pub const RAYCAST_WGSL: &str = include_str!("raycast.wgsl");
 const SAMPLE_3D: &str = "@group(0) @binding(1) var volume: texture_3d<f32>;
 
 fn sample_tc(tc: vec3f) -> f32 {
-    return textureSampleLevel(volume, volume_sampler, tc, 0.0).r;
+    return dot(textureSampleLevel(volume, volume_sampler, tc * p.tc_scale.xyz, 0.0), p.channels);
 }
 ";
 
 /// The volume binding and `sample_tc` of the mosaic path: bilinear within
 /// two neighbouring slices' tiles (clamped half a texel inside, as
 /// clamp-to-edge does, the border keeping the footprint in the tile) and a
-/// lerp between them.
+/// lerp between them. Tiles are `p.mosaic.zw` texels apart (the slice,
+/// its border and any padding to whole compression blocks).
 const SAMPLE_MOSAIC: &str = "@group(0) @binding(1) var volume: texture_2d_array<f32>;
 
 fn slice_value(xy: vec2f, s: i32) -> f32 {
@@ -36,9 +39,9 @@ fn slice_value(xy: vec2f, s: i32) -> f32 {
     let k = s - page * per;
     let row = i32(p.mosaic.x);
     let corner = vec2f(f32(k % row), f32(k / row)) * p.mosaic.zw;
-    let dims = p.mosaic.zw - vec2f(2.0);
+    let dims = vec2f(1.0) / p.texel.xy;
     let t = corner + vec2f(1.0) + clamp(xy * dims, vec2f(0.5), dims - vec2f(0.5));
-    return textureSampleLevel(volume, volume_sampler, t / p.mosaic_page.xy, page, 0.0).r;
+    return dot(textureSampleLevel(volume, volume_sampler, t / p.mosaic_page.xy, page, 0.0), p.channels);
 }
 
 fn sample_tc(tc: vec3f) -> f32 {
@@ -78,6 +81,8 @@ struct Params {
     lut: [f32; 4],
     mosaic: [f32; 4],
     mosaic_page: [f32; 4],
+    channels: [f32; 4],
+    tc_scale: [f32; 4],
 }
 
 /// The fragment-shader ray caster: every mode of
@@ -285,6 +290,13 @@ fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
             VolumeLayout::Mosaic(m) => [m.width as f32, m.height as f32, m.dims[2] as f32, 0.0],
             VolumeLayout::Texture3d => [0.0; 4],
         },
+        channels: match vol.texel_format {
+            TexelFormat::Block(c) if c.is_rgb() => [1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0, 0.0],
+            _ => [1.0, 0.0, 0.0, 0.0],
+        },
+        // A 3D texture's width and height padded to whole blocks: the
+        // volume is the texture's first dims[0] × dims[1] texels.
+        tc_scale: [d[0] as f32 / vol.size[0] as f32, d[1] as f32 / vol.size[1] as f32, 1.0, 0.0],
     }
 }
 
@@ -299,6 +311,6 @@ mod tests {
 
     #[test]
     fn params_are_std140_sized() {
-        assert_eq!(std::mem::size_of::<super::Params>(), 16 * 16);
+        assert_eq!(std::mem::size_of::<super::Params>(), 18 * 16);
     }
 }
