@@ -196,6 +196,29 @@ pub fn render_in_range(vol: &Volume, settings: &RaycastSettings, range: (f32, f3
     rows.concat()
 }
 
+/// The CPU twin of the MPR pass: pixel `(px, py)` of `plane` is the
+/// windowed trilinear value at its point (grey, RGBA8), black outside the
+/// volume box.
+pub fn mpr(vol: &Volume, plane: &mobivis_data::slices::MprPlane, window: (f32, f32)) -> Vec<u8> {
+    let ext = vol.extent();
+    let half = ext * 0.5 + Vec3::splat(1e-4);
+    let inv = 1.0 / (window.1 - window.0).max(1e-20);
+    let mut out = Vec::with_capacity((plane.width * plane.height * 4) as usize);
+    for py in 0..plane.height {
+        for px in 0..plane.width {
+            let pos = plane.position(px, py);
+            let g = if pos.abs().cmpgt(half).any() {
+                0
+            } else {
+                let v = sample(vol, pos / ext + Vec3::splat(0.5));
+                (((v - window.0) * inv).clamp(0.0, 1.0) * 255.0).round() as u8
+            };
+            out.extend([g, g, g, 255]);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

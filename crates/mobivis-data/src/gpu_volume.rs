@@ -192,6 +192,8 @@ impl std::str::FromStr for Compress {
 pub enum TexelFormat {
     /// 8 bits normalized.
     R8Unorm,
+    /// Four slices of 8 bits in the RGBA channels (a packed mosaic).
+    Rgba8Unorm,
     /// 16 bits normalized (filterable only where the adapter says so).
     R16Unorm,
     /// Half float over the normalized value range (11 significant bits).
@@ -208,7 +210,7 @@ impl TexelFormat {
         match self {
             TexelFormat::R8Unorm => 1,
             TexelFormat::R16Unorm | TexelFormat::R16Float => 2,
-            TexelFormat::R32Float => 4,
+            TexelFormat::R32Float | TexelFormat::Rgba8Unorm => 4,
             TexelFormat::Block(_) => 0,
         }
     }
@@ -233,7 +235,7 @@ impl TexelFormat {
     /// Significant bits of the stored value.
     pub fn bits(self) -> u32 {
         match self {
-            TexelFormat::R8Unorm => 8,
+            TexelFormat::R8Unorm | TexelFormat::Rgba8Unorm => 8,
             TexelFormat::R16Unorm => 16,
             TexelFormat::R16Float => 11,
             TexelFormat::R32Float => 24,
@@ -352,6 +354,10 @@ pub struct VolumeRequest {
     /// The GPU memory budget for the volume texture in bytes (`None`: the
     /// adapter's default, [`VolumeCaps::default_budget`]).
     pub budget: Option<u64>,
+    /// Pack four consecutive slices into the RGBA channels of one mosaic
+    /// tile (8 bits each): a quarter of the tiles, and one fetch serves both
+    /// slices of a sample three times in four.
+    pub pack: bool,
 }
 
 /// How the slices of a `w × h × d` volume tile 2D pages: each slice is a
@@ -376,6 +382,9 @@ pub struct MosaicLayout {
     /// Tile width and height in texels: the slice, its border and the
     /// padding to whole blocks.
     pub stride: [u32; 2],
+    /// Slices per tile: 1, or 4 packed in RGBA (slice `z` in channel `z % 4`
+    /// of tile `z / 4`).
+    pub channels: u32,
 }
 
 /// Array layers a mosaic texture has: its pages, and at least two (a
@@ -394,7 +403,14 @@ impl MosaicLayout {
     /// [`Self::fit`] with tiles of whole `block × block` compression blocks
     /// (so no block mixes two slices).
     pub fn fit_blocks(dims: [u32; 3], max_2d: u32, max_pages: u32, block: u32) -> Option<Self> {
+        Self::fit_with(dims, max_2d, max_pages, block, 1)
+    }
+
+    /// [`Self::fit_blocks`] with `channels` slices per tile (1, or 4 packed in RGBA).
+    pub fn fit_with(dims: [u32; 3], max_2d: u32, max_pages: u32, block: u32, channels: u32) -> Option<Self> {
         let b = block.max(1);
+        let ch = channels.max(1);
+        let tiles = dims[2].div_ceil(ch);
         let (tw, th) = ((dims[0] + 2).div_ceil(b) * b, (dims[1] + 2).div_ceil(b) * b);
         if dims.contains(&0) || tw > max_2d || th > max_2d {
             return None;
@@ -403,17 +419,26 @@ impl MosaicLayout {
         // makes a one-layer texture a plain 2D texture, which cannot be
         // viewed as an array (splitting costs no memory).
         let (cap_x, rows_max) = (max_2d / tw, max_2d / th);
-        let most = (cap_x * rows_max).min(dims[2].div_ceil(2));
-        let pages = dims[2].div_ceil(most);
+        let most = (cap_x * rows_max).min(tiles.div_ceil(2));
+        let pages = tiles.div_ceil(most);
         if pages > max_pages {
             return None;
         }
-        // The slices spread evenly over the pages; as few rows as fit, each
+        // The tiles spread evenly over the pages; as few rows as fit, each
         // as short as it can be (no empty slots beyond the last row's).
-        let per_page = dims[2].div_ceil(pages);
+        let per_page = tiles.div_ceil(pages);
         let rows = per_page.div_ceil(cap_x.min(per_page));
         let tiles_x = per_page.div_ceil(rows);
-        Some(MosaicLayout { dims, tiles_x, per_page, width: tiles_x * tw, height: rows * th, pages, stride: [tw, th] })
+        Some(MosaicLayout {
+            dims,
+            tiles_x,
+            per_page,
+            width: tiles_x * tw,
+            height: rows * th,
+            pages,
+            stride: [tw, th],
+            channels: ch,
+        })
     }
 
     /// Tile width and height in texels (the slice, its border and padding).
@@ -421,29 +446,35 @@ impl MosaicLayout {
         (self.stride[0], self.stride[1])
     }
 
-    /// The page of slice `z` and the texel of its tile's corner (border included).
+    /// The page of slice `z` and the texel of its tile's corner (border
+    /// included); the slice is in channel `z % channels` of that tile.
     pub fn origin(&self, z: u32) -> (u32, u32, u32) {
         let (tw, th) = self.tile();
-        let (page, k) = (z / self.per_page, z % self.per_page);
+        let t = z / self.channels.max(1);
+        let (page, k) = (t / self.per_page, t % self.per_page);
         (page, (k % self.tiles_x) * tw, (k / self.tiles_x) * th)
     }
 
     /// Lays out `voxels` (`bpp` bytes each, x fastest) into the pages, one
-    /// after the other, rows packed; texels outside every tile are zero.
+    /// after the other, rows packed, `channels × bpp` bytes per texel;
+    /// texels outside every tile (and channels past the last slice) are zero.
     pub fn arrange(&self, voxels: &[u8], bpp: usize) -> Vec<u8> {
         let [w, h, d] = self.dims.map(|v| v as usize);
         let (tw, th) = (self.stride[0] as usize, self.stride[1] as usize);
         let (pw, ph) = (self.width as usize, self.height as usize);
-        let mut out = vec![0u8; pw * ph * self.pages as usize * bpp];
+        let ch = self.channels.max(1) as usize;
+        let texel = bpp * ch;
+        let mut out = vec![0u8; pw * ph * self.pages as usize * texel];
         for z in 0..d {
             let (page, ox, oy) = self.origin(z as u32);
             let base = page as usize * pw * ph;
+            let at = (z % ch) * bpp;
             for ty in 0..th {
                 let y = ty.saturating_sub(1).min(h - 1);
                 for tx in 0..tw {
                     let x = tx.saturating_sub(1).min(w - 1);
                     let src = ((z * h + y) * w + x) * bpp;
-                    let dst = (base + (oy as usize + ty) * pw + ox as usize + tx) * bpp;
+                    let dst = (base + (oy as usize + ty) * pw + ox as usize + tx) * texel + at;
                     out[dst..dst + bpp].copy_from_slice(&voxels[src..src + bpp]);
                 }
             }
@@ -560,6 +591,15 @@ pub fn plan_volume(
     // a CT at full resolution as an EAC mosaic rather than a downsampled
     // 3D texture).
     let on = |mosaic: bool, why: String| plan_on(caps, dims, ty, req, budget, mosaic, why);
+    if req.pack {
+        if req.path == VolumePath::Texture3d {
+            return Err("packing slices into RGBA needs the mosaic path (--path mosaic or auto)".into());
+        }
+        if let Some(c) = codec_asked {
+            return Err(format!("{c}: packed slices are 8-bit RGBA, not block-compressed (--compress none or auto)"));
+        }
+        return on(true, "mosaic: four slices packed in RGBA per tile, as asked".to_string());
+    }
     match req.path {
         VolumePath::Texture3d => {
             if caps.max_3d == 0 {
@@ -613,7 +653,7 @@ pub fn plan_volume(
 fn quality_rank(f: TexelFormat, ty: VoxelType, caps: &VolumeCaps) -> u32 {
     match f {
         f if f == full_format(ty, caps) => 0,
-        TexelFormat::R8Unorm => 1,
+        TexelFormat::R8Unorm | TexelFormat::Rgba8Unorm => 1,
         TexelFormat::Block(VolumeCodec::Astc6x6) => 3,
         TexelFormat::Block(VolumeCodec::Astc8x8) => 4,
         _ => 2,
@@ -639,6 +679,7 @@ fn plan_on(
     let full = full_format(ty, caps);
     let mut formats = vec![];
     match req.compress {
+        _ if req.pack => formats.push(TexelFormat::Rgba8Unorm),
         Compress::Codec(c) => formats.push(TexelFormat::Block(c)),
         Compress::None | Compress::Auto => {
             formats.push(full);
@@ -647,7 +688,7 @@ fn plan_on(
             }
         }
     }
-    if req.compress == Compress::Auto {
+    if req.compress == Compress::Auto && !req.pack {
         let usable = |c: VolumeCodec| if mosaic { caps.has(c) } else { caps.has_3d(c) };
         if let Some(c) = [VolumeCodec::Bc4, VolumeCodec::Eac].into_iter().find(|&c| usable(c)) {
             formats.push(TexelFormat::Block(c));
@@ -659,7 +700,8 @@ fn plan_on(
     // The layout of a resolution in a format, or None where it does not fit the limits.
     let layout_of = |d: [u32; 3], f: TexelFormat| -> Option<VolumeLayout> {
         if mosaic {
-            MosaicLayout::fit_blocks(d, caps.max_2d, caps.max_layers, f.block()).map(VolumeLayout::Mosaic)
+            let ch = if f == TexelFormat::Rgba8Unorm { 4 } else { 1 };
+            MosaicLayout::fit_with(d, caps.max_2d, caps.max_layers, f.block(), ch).map(VolumeLayout::Mosaic)
         } else {
             let s = texture_size(&VolumeLayout::Texture3d, d, f);
             s.iter().all(|&v| v <= caps.max_3d).then_some(VolumeLayout::Texture3d)
@@ -745,6 +787,8 @@ fn plan_on(
             "{ty} voxels stored as R16Float (11 bits over the value range): {} is not filterable here",
             if ty == VoxelType::F32 { "R32Float" } else { "R16Unorm" }
         ));
+    } else if format == TexelFormat::Rgba8Unorm && ty != VoxelType::U8 {
+        notes.push(format!("{ty} voxels quantized to 8 bits over the value range to pack four slices per RGBA texel"));
     } else if format == TexelFormat::R8Unorm && ty != VoxelType::U8 {
         notes.push(format!(
             "{ty} voxels quantized to 8 bits over the value range: {} at full precision is over the budget of {}",
@@ -820,7 +864,7 @@ pub struct VolumeAsset {
 pub fn value_mapping(format: TexelFormat, ty: VoxelType, range: (f32, f32)) -> (f32, f32) {
     let span = (range.1 - range.0).max(1e-20);
     match (format, ty) {
-        (TexelFormat::R8Unorm | TexelFormat::Block(_), VoxelType::U8) => (255.0, 0.0),
+        (TexelFormat::R8Unorm | TexelFormat::Rgba8Unorm | TexelFormat::Block(_), VoxelType::U8) => (255.0, 0.0),
         (TexelFormat::R16Unorm, VoxelType::I16) => (65535.0, -32768.0),
         (TexelFormat::R16Unorm, _) => (65535.0, 0.0),
         (TexelFormat::R32Float, _) => (1.0, 0.0),
@@ -834,8 +878,8 @@ fn texel_bytes(data: &VoxelData, format: TexelFormat, scale: f32, offset: f32) -
     let n = data.len();
     let norm = |i: usize| (data.get(i) - offset) / scale;
     match (format, data) {
-        (TexelFormat::R8Unorm | TexelFormat::Block(_), VoxelData::U8(v)) => v.clone(),
-        (TexelFormat::R8Unorm | TexelFormat::Block(_), _) => {
+        (TexelFormat::R8Unorm | TexelFormat::Rgba8Unorm | TexelFormat::Block(_), VoxelData::U8(v)) => v.clone(),
+        (TexelFormat::R8Unorm | TexelFormat::Rgba8Unorm | TexelFormat::Block(_), _) => {
             (0..n).map(|i| (norm(i) * 255.0).round().clamp(0.0, 255.0) as u8).collect()
         }
         (TexelFormat::R16Unorm, VoxelData::I16(v)) => {
@@ -882,12 +926,16 @@ impl VolumeAsset {
         }
         let (scale, offset) = value_mapping(plan.format, v.voxel_type(), v.range());
         let texels = texel_bytes(v.data(), plan.format, scale, offset);
-        let bpp = plan.format.texel_bytes().max(1) as usize;
+        // Bytes per voxel (a packed texel holds four).
+        let bpp = match plan.format {
+            TexelFormat::Rgba8Unorm => 1,
+            f => f.texel_bytes().max(1) as usize,
+        };
         let [sw, sh, layers] = plan.size;
         let laid = match plan.layout {
             VolumeLayout::Mosaic(m) => {
                 let mut pages = m.arrange(&texels, bpp);
-                pages.resize(sw as usize * sh as usize * layers as usize * bpp, 0);
+                pages.resize(sw as usize * sh as usize * layers as usize * bpp * m.channels as usize, 0);
                 pages
             }
             VolumeLayout::Texture3d if (sw, sh) != (plan.dims[0], plan.dims[1]) => {
@@ -940,7 +988,7 @@ impl VolumeAsset {
                 }
                 out
             }
-            TexelFormat::R8Unorm => self.data.iter().map(|&b| b as f32 / 255.0).collect(),
+            TexelFormat::R8Unorm | TexelFormat::Rgba8Unorm => self.data.iter().map(|&b| b as f32 / 255.0).collect(),
             TexelFormat::R16Unorm => {
                 self.data.chunks_exact(2).map(|c| u16::from_le_bytes([c[0], c[1]]) as f32 / 65535.0).collect()
             }
@@ -952,6 +1000,10 @@ impl VolumeAsset {
             }
         };
         let [w, h, d] = p.dims;
+        let ch = match p.layout {
+            VolumeLayout::Mosaic(m) => m.channels.max(1) as usize,
+            VolumeLayout::Texture3d => 1,
+        };
         let mut out = Vec::with_capacity((w * h * d) as usize);
         for z in 0..d {
             let (layer, ox, oy) = match p.layout {
@@ -961,9 +1013,10 @@ impl VolumeAsset {
                 }
                 VolumeLayout::Texture3d => (z, 0, 0),
             };
+            let c = z as usize % ch;
             for y in 0..h {
                 let row = layer as usize * one + ((oy + y) * sw + ox) as usize;
-                out.extend(plane[row..row + w as usize].iter().map(|&t| t * self.scale + self.offset));
+                out.extend((row..row + w as usize).map(|i| plane[i * ch + c] * self.scale + self.offset));
             }
         }
         Ok(Volume::new(p.dims, self.spacing, VoxelData::F32(out)).map_err(|e| e.to_string())?.with_world(self.world))
@@ -1115,7 +1168,7 @@ mod tests {
         let req6 = VolumeRequest {
             path: VolumePath::Texture3d,
             compress: Compress::Codec(VolumeCodec::Astc6x6),
-            budget: None,
+            ..Default::default()
         };
         let p = plan_volume(&astc3, [256, 256, 100], VoxelType::I16, &req6).unwrap();
         assert!(p.size.iter().all(|&s| s <= 256) && p.factors == [2, 2, 1], "{p:?}");
@@ -1152,7 +1205,9 @@ mod tests {
         let vol = Volume::new(dims, Vec3::ONE, VoxelData::I16(vals.clone())).unwrap();
         for path in [VolumePath::Texture3d, VolumePath::Mosaic] {
             for compress in [Compress::Auto, Compress::None] {
-                let p = plan_volume(&c, dims, VoxelType::I16, &VolumeRequest { path, compress, budget: None }).unwrap();
+                let p =
+                    plan_volume(&c, dims, VoxelType::I16, &VolumeRequest { path, compress, budget: None, pack: false })
+                        .unwrap();
                 let asset = VolumeAsset::build(&vol, &p, None).unwrap();
                 let back = asset.decode(None).unwrap();
                 for (i, &v) in vals.iter().enumerate() {
@@ -1160,8 +1215,21 @@ mod tests {
                     assert!((back.data().get(i) - v as f32).abs() <= tol, "{path:?} {i}");
                 }
             }
+            // Packed: four slices per tile, 8 bits over the range.
+            if path == VolumePath::Mosaic {
+                let req = VolumeRequest { path, compress: Compress::Auto, budget: None, pack: true };
+                let p = plan_volume(&c, dims, VoxelType::I16, &req).unwrap();
+                assert!(matches!(p.layout, VolumeLayout::Mosaic(m) if m.channels == 4 && m.pages * m.per_page == 1));
+                assert_eq!(p.format, TexelFormat::Rgba8Unorm);
+                let back = VolumeAsset::build(&vol, &p, None).unwrap().decode(None).unwrap();
+                for (i, &v) in vals.iter().enumerate() {
+                    assert!((back.data().get(i) - v as f32).abs() <= 3293.0 / 255.0 * 0.5 + 1e-2, "packed {i}");
+                }
+                let three = VolumeRequest { path: VolumePath::Texture3d, ..req };
+                assert!(plan_volume(&c, dims, VoxelType::I16, &three).is_err());
+            }
             // The block path: each block holds its first texel (the identity codec's rule).
-            let bc = VolumeRequest { path, compress: Compress::Codec(VolumeCodec::Bc4), budget: None };
+            let bc = VolumeRequest { path, compress: Compress::Codec(VolumeCodec::Bc4), budget: None, pack: false };
             let p = plan_volume(&c, dims, VoxelType::I16, &bc).unwrap();
             assert_eq!(p.size[0] % 4, 0);
             let asset = VolumeAsset::build(&vol, &p, Some(&Identity)).unwrap();

@@ -19,6 +19,7 @@ pub mod env;
 pub mod gbuffer;
 pub mod gpu_volume;
 pub mod mesh;
+pub mod slices;
 pub mod synthetic;
 pub mod texel;
 pub mod transfer;

@@ -285,6 +285,45 @@ impl Volume {
         (anterior, superior)
     }
 
+    /// The volume with its axes reordered: axis `i` of the result is axis
+    /// `order[i]` of this one (voxels, dims and spacing permuted; the world
+    /// transform follows, so patient positions are kept). `order` must be a
+    /// permutation of 0, 1, 2.
+    pub fn permute_axes(&self, order: [usize; 3]) -> Volume {
+        assert!(order.contains(&0) && order.contains(&1) && order.contains(&2), "{order:?} is not a permutation");
+        let d = self.dims.map(|v| v as usize);
+        let nd = order.map(|a| self.dims[a]);
+        let n = d.iter().product::<usize>();
+        let mut idx = Vec::with_capacity(n);
+        for k in 0..nd[2] as usize {
+            for j in 0..nd[1] as usize {
+                for i in 0..nd[0] as usize {
+                    let mut o = [0usize; 3];
+                    o[order[0]] = i;
+                    o[order[1]] = j;
+                    o[order[2]] = k;
+                    idx.push((o[2] * d[1] + o[1]) * d[0] + o[0]);
+                }
+            }
+        }
+        let data = match &self.data {
+            VoxelData::U8(v) => VoxelData::U8(idx.iter().map(|&i| v[i]).collect()),
+            VoxelData::I16(v) => VoxelData::I16(idx.iter().map(|&i| v[i]).collect()),
+            VoxelData::U16(v) => VoxelData::U16(idx.iter().map(|&i| v[i]).collect()),
+            VoxelData::F32(v) => VoxelData::F32(idx.iter().map(|&i| v[i]).collect()),
+        };
+        let spacing = Vec3::new(self.spacing[order[0]], self.spacing[order[1]], self.spacing[order[2]]);
+        // New index e_i maps to old index e_order[i]: world' = world · P.
+        let mut p = Mat4::ZERO;
+        for (i, &a) in order.iter().enumerate() {
+            p.col_mut(i)[a] = 1.0;
+        }
+        p.w_axis = glam::Vec4::W;
+        let mut v = Volume::new(nd, spacing, data).expect("permuted dims are non-zero");
+        v.set_world(self.world * p);
+        v
+    }
+
     /// Downsamples by an integer factor per axis with a box filter (used to
     /// fit texture limits). Factors of 1 keep an axis.
     pub fn downsample(&self, factor: [u32; 3]) -> Volume {
@@ -335,6 +374,21 @@ impl Volume {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn permuted_axes_keep_voxels_and_patient_positions() {
+        let v = Volume::new([2, 3, 4], Vec3::new(1.0, 2.0, 3.0), VoxelData::U16((0..24).collect())).unwrap();
+        let p = v.permute_axes([1, 2, 0]);
+        assert_eq!(p.dims(), [3, 4, 2]);
+        assert_eq!(p.spacing(), Vec3::new(2.0, 3.0, 1.0));
+        for (x, y, z) in [(0, 0, 0), (1, 2, 3), (1, 0, 2)] {
+            // p(i, j, k) = v(k, i, j): axis 0 of p is axis 1 of v.
+            assert_eq!(p.voxel(y, z, x), v.voxel(x, y, z));
+            let wp = p.world().transform_point3(Vec3::new(y as f32, z as f32, x as f32));
+            let wv = v.world().transform_point3(Vec3::new(x as f32, y as f32, z as f32));
+            assert!((wp - wv).length() < 1e-5);
+        }
+    }
 
     #[test]
     fn rejects_bad_shapes() {

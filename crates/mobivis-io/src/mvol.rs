@@ -74,6 +74,7 @@ enum Layout {
         page_height: u32,
         pages: u32,
         stride: [u32; 2],
+        channels: u32,
     },
 }
 
@@ -118,6 +119,7 @@ pub fn vk_format(f: TexelFormat) -> ktx2::Format {
     use ktx2::Format as K;
     match f {
         TexelFormat::R8Unorm => K::R8_UNORM,
+        TexelFormat::Rgba8Unorm => K::R8G8B8A8_UNORM,
         TexelFormat::R16Unorm => K::R16_UNORM,
         TexelFormat::R16Float => K::R16_SFLOAT,
         TexelFormat::R32Float => K::R32_SFLOAT,
@@ -134,7 +136,13 @@ pub fn vk_format(f: TexelFormat) -> ktx2::Format {
 }
 
 fn texel_format_named(name: &str) -> Option<TexelFormat> {
-    let plain = [TexelFormat::R8Unorm, TexelFormat::R16Unorm, TexelFormat::R16Float, TexelFormat::R32Float];
+    let plain = [
+        TexelFormat::R8Unorm,
+        TexelFormat::Rgba8Unorm,
+        TexelFormat::R16Unorm,
+        TexelFormat::R16Float,
+        TexelFormat::R32Float,
+    ];
     plain.into_iter().chain(VolumeCodec::ALL.map(TexelFormat::Block)).find(|f| f.name() == name)
 }
 
@@ -183,6 +191,7 @@ pub fn write_mvol(path: &Path, asset: &VolumeAsset, source: &MvolSource) -> Resu
             page_height: m.height,
             pages: m.pages,
             stride: m.stride,
+            channels: m.channels,
         },
     };
     let manifest = Manifest {
@@ -291,7 +300,7 @@ pub fn read_mvol(path: &Path) -> Result<(VolumeAsset, MvolSource), IoError> {
             }
             VolumeLayout::Texture3d
         }
-        Layout::Mosaic { tiles_x, per_page, page_width, page_height, pages, stride } => {
+        Layout::Mosaic { tiles_x, per_page, page_width, page_height, pages, stride, channels } => {
             let ml = MosaicLayout {
                 dims: st.dims,
                 tiles_x,
@@ -300,6 +309,7 @@ pub fn read_mvol(path: &Path) -> Result<(VolumeAsset, MvolSource), IoError> {
                 height: page_height,
                 pages,
                 stride,
+                channels,
             };
             let rows = per_page.div_ceil(tiles_x.max(1));
             let ok = tiles_x > 0
@@ -309,7 +319,9 @@ pub fn read_mvol(path: &Path) -> Result<(VolumeAsset, MvolSource), IoError> {
                 && stride[1] % b == 0
                 && tiles_x as u64 * stride[0] as u64 <= page_width as u64
                 && rows as u64 * stride[1] as u64 <= page_height as u64
-                && pages as u64 * per_page as u64 >= st.dims[2] as u64
+                && (channels == 4) == (format == TexelFormat::Rgba8Unorm)
+                && (channels == 1 || channels == 4)
+                && pages as u64 * per_page as u64 * channels as u64 >= st.dims[2] as u64
                 && (page_width, page_height, pages.max(2)) == (w, h, l);
             if !ok {
                 return Err(bad(format!("mosaic layout {ml:?} does not hold {:?} voxels in {w}×{h}×{l}", st.dims)));
@@ -421,7 +433,9 @@ mod tests {
         let vals: Vec<i16> = (0..210).map(|i| (i * 53 % 400) as i16 - 100).collect();
         let vol = Volume::new(dims, Vec3::new(0.5, 0.5, 2.0), VoxelData::I16(vals)).unwrap();
         let caps = VolumeCaps::target("phone").unwrap();
-        let plan = plan_volume(&caps, dims, vol.voxel_type(), &VolumeRequest { path, compress, budget: None }).unwrap();
+        let plan =
+            plan_volume(&caps, dims, vol.voxel_type(), &VolumeRequest { path, compress, budget: None, pack: false })
+                .unwrap();
         let a = VolumeAsset::build(&vol, &plan, None).unwrap();
         let src = MvolSource {
             name: "t.nrrd".into(),

@@ -6,42 +6,19 @@
 //! `target/test-failures/`.
 
 use mobivis_bake::metrics::{diff_image, max_diff_rgb8, psnr_rgb8};
-use mobivis_data::{
-    Camera, Lighting, Orbit, RaycastSettings, RenderMode, TransferFunction, ViewAxis, Volume, synthetic,
-};
+use mobivis_data::{Camera, Orbit, RaycastSettings, RenderMode, ViewAxis, Volume, synthetic};
 use mobivis_gpu::{Gpu, OffscreenTarget, test_gpu};
 use mobivis_render::volume::VolumePath;
 use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame};
+
+#[path = "support/settings.rs"]
+mod settings;
+use settings::settings;
 
 #[path = "support/data.rs"]
 mod data;
 
 const PSNR_MIN: f64 = 35.0;
-
-fn settings(vol: &Volume, mode: RenderMode, camera: Camera, size: u32, jitter: bool) -> RaycastSettings {
-    let (lo, hi) = vol.range();
-    let min_sp = vol.spacing().min_element();
-    let tf = TransferFunction::from_json(
-        r#"{"name":"test","units":"normalized",
-            "color":[[0,0.1,0.1,0.4],[0.3,0.9,0.4,0.2],[0.6,1,0.9,0.7],[1,1,1,1]],
-            "opacity":[[0,0],[0.15,0],[0.3,0.15],[0.6,0.5],[1,0.9]]}"#,
-    )
-    .unwrap();
-    RaycastSettings {
-        mode,
-        camera,
-        width: size,
-        height: size,
-        step: 0.5 * min_sp,
-        step_voxels: 0.5,
-        jitter,
-        window: (lo, hi),
-        iso: lo + 0.45 * (hi - lo),
-        iso_color: [0.95, 0.9, 0.8],
-        tf,
-        lighting: Lighting::default(),
-    }
-}
 
 fn save(name: &str, w: u32, h: u32, rgba: &[u8]) {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/test-failures");
@@ -281,13 +258,17 @@ fn auto_takes_the_mosaic_beyond_the_3d_limit_and_says_why() {
 
 #[test]
 fn real_volumes_render_through_the_mosaic_without_downsampling() {
-    // The CT and the 500 × 470 × 136 frog segmentation (beyond the mobile
+    // The CT, the MNI T1 MRI (197 × 233 × 189) and the 500 × 470 × 136 frog segmentation (beyond the mobile
     // 3D limit): every mode through the mosaic at full resolution, against
     // the CPU reference and, where a 3D texture holds the volume, against it.
     let Some(gpu) = test_gpu() else { return };
     let Some(caster) = caster(&gpu) else { return };
     let Some(dir) = data::data_dir("volumes") else { return };
-    for file in ["volumes/cranium_ct.nhdr", "volumes/frog_tissues.vti"] {
+    for file in [
+        "volumes/cranium_ct.nhdr",
+        "volumes/frog_tissues.vti",
+        "volumes/mni_icbm152_t1_tal_nlin_sym_09a_converted.nii.gz",
+    ] {
         let vol = mobivis_io::read_volume(&dir.join(file), &Default::default()).unwrap();
         let tex = VolumeTexture::upload_path(&gpu, &vol, VolumePath::Mosaic).unwrap();
         assert_eq!(tex.dims, vol.dims(), "{file}: {:?}", tex.notes);

@@ -4,15 +4,15 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use mobivis_data::{Camera, Orbit, Volume, synthetic};
+use mobivis_data::{Camera, Orbit, RenderMode, Volume, synthetic};
 use mobivis_gpu::Gpu;
 use serde_json::json;
 
-use mobivis_data::gpu_volume::{Compress, TexelFormat, VolumeCodec, VolumeRequest};
+use mobivis_data::gpu_volume::{Compress, TexelFormat, VolumeAsset, VolumeCodec, VolumeRequest};
 use mobivis_render::volume::{VolumeLayout, VolumePath, volume_caps};
 
 use crate::errors::bad;
-use crate::render::{GpuVolume, InputArgs, VolumeGpuArgs, describe, load};
+use crate::render::{GpuVolume, InputArgs, Renderer, VolumeGpuArgs, describe, load_input};
 use crate::view::{Geometry, ViewArgs, orbit, prepare};
 
 /// Options of `mobivis bench volume`.
@@ -62,7 +62,7 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     if a.frames == 0 || a.frames > 100_000 {
         return Err(bad("--frames must be between 1 and 100000"));
     }
-    let (name, vol): (String, Volume) = match a.input.clone().or_else(default_input) {
+    let (name, vol, asset): (String, Volume, Option<VolumeAsset>) = match a.input.clone().or_else(default_input) {
         Some(p) => {
             let input = InputArgs {
                 input: p.clone(),
@@ -73,20 +73,24 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
                 raw_big_endian: false,
                 max_memory_mb: 4096,
             };
-            (p.display().to_string(), load(&input)?)
+            let (vol, asset) = load_input(&input)?;
+            (p.display().to_string(), vol, asset)
         }
         None => {
             println!("no --input and no CT under $MOBIVIS_DATA: using a 256³ Shepp–Logan phantom");
-            ("shepp-logan-256".into(), synthetic::shepp_logan(256))
+            ("shepp-logan-256".into(), synthetic::shepp_logan(256), None)
         }
     };
+    if asset.is_some() && a.compare_paths {
+        return Err(bad("--compare-paths plans the source volume every way: give the source, not a baked .mvol"));
+    }
     println!("{}", describe(&name, &vol));
     // Check the view options before opening the GPU.
     prepare(&vol, Geometry::of(&vol), &a.view)?;
     let gpu = Gpu::from_env()?;
     let caps = gpu.capabilities().clone();
     let asked = a.gpu.request()?;
-    let requests: Vec<VolumeRequest> = if a.compare_paths {
+    let requests: Vec<(VolumeRequest, Renderer)> = if a.compare_paths {
         let vc = volume_caps(&gpu);
         let mut paths = vec![VolumePath::Mosaic];
         if gpu.tier().has_3d_textures() {
@@ -94,17 +98,27 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
         }
         let mut v = vec![];
         for path in paths {
-            v.push(VolumeRequest { path, compress: Compress::None, ..asked });
+            let ray = Renderer::Raycast;
+            v.push((VolumeRequest { path, compress: Compress::None, pack: false, ..asked }, ray));
+            if path == VolumePath::Mosaic {
+                v.push((VolumeRequest { path, compress: Compress::None, pack: true, ..asked }, ray));
+            }
             for c in VolumeCodec::ALL {
                 let ok = if path == VolumePath::Mosaic { vc.has(c) } else { vc.has_3d(c) };
                 if ok {
-                    v.push(VolumeRequest { path, compress: Compress::Codec(c), ..asked });
+                    v.push((VolumeRequest { path, compress: Compress::Codec(c), pack: false, ..asked }, ray));
                 }
             }
         }
+        // The slice renderers, uncompressed (composite, MIP and MinIP only).
+        if matches!(a.view.mode, RenderMode::Composite | RenderMode::Mip | RenderMode::MinIp) {
+            let plain = VolumeRequest { compress: Compress::None, pack: false, ..asked };
+            v.push((VolumeRequest { path: VolumePath::Mosaic, ..plain }, Renderer::Slices2d));
+            v.push((VolumeRequest { path: VolumePath::Auto, ..plain }, Renderer::Slices3d));
+        }
         v
     } else {
-        vec![asked]
+        vec![(asked, a.gpu.renderer()?)]
     };
     println!(
         "\n{:<26} {:>9} {:>9} {:>11} {:>12} {:>8} {:>9} {:>8} {:>8} {:>6}",
@@ -117,16 +131,18 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     let mut first_plain: Option<Vec<u8>> = None;
     let mut reference = None;
     let mut footer = String::new();
-    for req in &requests {
-        let m = measure(&gpu, &vol, req, a, &mut reference)?;
-        let block = matches!(m.format, TexelFormat::Block(_));
+    for (req, renderer) in &requests {
+        let m = measure(&gpu, &vol, asset.as_ref(), req, *renderer, a, &mut reference)?;
+        // Runs against their path's uncompressed full-precision run: block
+        // formats and packed slices.
+        let block = matches!(m.format, TexelFormat::Block(_) | TexelFormat::Rgba8Unorm);
         let psnr_to = |r: &Option<Vec<u8>>| match (r, &m.first) {
             (Some(r), Some(f)) => Some(mobivis_bake::metrics::psnr_rgb8(f, r)),
             _ => None,
         };
         let vs_3d = if m.layout == "3d" && !block { None } else { psnr_to(&first_3d) };
         let vs_plain = if block { psnr_to(&first_plain) } else { None };
-        if !block {
+        if !block && *renderer == Renderer::Raycast {
             first_plain = m.first.clone();
             if m.layout == "3d" {
                 first_3d = m.first.clone();
@@ -194,16 +210,18 @@ struct Measured {
 fn measure(
     gpu: &Gpu,
     vol: &Volume,
+    asset: Option<&VolumeAsset>,
     req: &VolumeRequest,
+    renderer: Renderer,
     a: &BenchVolumeArgs,
     reference: &mut Option<Vec<u8>>,
 ) -> Result<Measured> {
-    let gv = GpuVolume::new(gpu, vol, req, None)?;
+    let gv = GpuVolume::new(gpu, vol, req, renderer, asset)?;
     let geom = gv.geometry();
     let mut p = prepare(vol, geom, &a.view)?;
     let base = orbit(&a.view)?;
     let aspect = p.settings.width as f32 / p.settings.height as f32;
-    let lut = gv.caster.lut_texture(gpu, &gv.texture, &p.settings)?;
+    let lut = gv.lut(gpu, &p.settings)?;
     let target = mobivis_gpu::OffscreenTarget::new(gpu, p.settings.width, p.settings.height, "bench frame")?;
     let mut wall = Vec::new();
     let mut gpu_ms = Vec::new();
@@ -217,11 +235,11 @@ fn measure(
         if a.view.view.is_none() {
             p.settings.camera = Camera::orbit(vol.anatomical_axes(), geom.extent, o, a.view.ortho, aspect);
         }
-        let stats = mobivis_render::render_volume_frame(gpu, &gv.caster, &gv.texture, &lut, &p.settings, &target)?;
+        let stats = gv.frame(gpu, &lut, &p.settings, &target)?;
         if i == a.warmup {
             let got = target.read(gpu)?;
             // The CPU reference of the full-resolution volume, once for every path.
-            if !a.no_reference && gv.texture.notes.iter().all(|n| !n.starts_with("downsampled")) {
+            if !a.no_reference && gv.texture().notes.iter().all(|n| !n.starts_with("downsampled")) {
                 let want = reference.get_or_insert_with(|| mobivis_bake::raycast::render(vol, &p.settings));
                 psnr = Some(mobivis_bake::metrics::psnr_rgb8(&got, want));
             }
@@ -239,13 +257,15 @@ fn measure(
     gpu_ms.sort_by(f64::total_cmp);
     let spf = samples as f64 / a.frames as f64;
     let s = &p.settings;
-    let layout = match gv.texture.layout {
-        VolumeLayout::Texture3d => "3d",
-        VolumeLayout::Mosaic(_) => "mosaic",
+    let layout = match (renderer, gv.texture().layout) {
+        (Renderer::Slices2d, _) => "slices2d",
+        (Renderer::Slices3d, _) => "slices3d",
+        (_, VolumeLayout::Texture3d) => "3d",
+        (_, VolumeLayout::Mosaic(_)) => "mosaic",
     };
     // With --compare-paths, `mobivis/PATH/FORMAT`; alone, `mobivis/PATH`.
     let name = if a.compare_paths {
-        format!("mobivis/{layout}/{}", gv.texture.texel_format.name())
+        format!("mobivis/{layout}/{}", gv.texture().texel_format.name())
     } else {
         format!("mobivis/{layout}")
     };
@@ -273,22 +293,22 @@ fn measure(
         "mode": s.mode.name(),
         "step_voxels": s.step_voxels,
         "step_mm": s.step,
-        "texture_format": format!("{:?}", gv.texture.encoding.format),
-        "gpu_bytes": gv.texture.gpu_bytes(),
-        "path": gv.texture.choice,
+        "texture_format": format!("{:?}", gv.texture().encoding.format),
+        "gpu_bytes": gv.gpu_bytes(),
+        "path": gv.choice,
     });
     Ok(Measured {
         name,
         layout,
-        format: gv.texture.texel_format,
+        format: gv.texture().texel_format,
         wall,
         gpu_ms,
         samples_per_frame: spf,
         psnr,
         first,
-        gpu_bytes: gv.texture.gpu_bytes(),
-        choice: gv.texture.choice.clone(),
-        notes: gv.texture.notes.clone(),
+        gpu_bytes: gv.gpu_bytes(),
+        choice: gv.choice.clone(),
+        notes: gv.texture().notes.clone(),
         footer,
         json,
     })

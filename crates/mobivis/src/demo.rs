@@ -42,7 +42,7 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
         "dataset", "mode", "size", "GPU ms", "wall ms", "samples"
     );
     for d in &sets {
-        let gv = GpuVolume::new(&gpu, &d.volume, &Default::default(), None)?;
+        let gv = GpuVolume::new(&gpu, &d.volume, &Default::default(), crate::render::Renderer::Raycast, None)?;
         let tf = TransferFunction::from_json(d.tf).map_err(|e| anyhow::anyhow!("built-in {}: {e}", d.name))?;
         for mode in RenderMode::ALL {
             let args = ViewArgs {

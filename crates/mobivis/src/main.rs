@@ -8,6 +8,7 @@ mod demo;
 mod env;
 mod errors;
 mod info;
+mod mpr;
 mod render;
 mod scene;
 mod view;
@@ -80,6 +81,8 @@ enum RenderWhat {
     Env(env::RenderEnvArgs),
     /// A mesh (glTF, OBJ, PLY, OFF, Bézier teapot) with physically based deferred shading and image-based light.
     Scene(Box<scene::RenderSceneArgs>),
+    /// A multiplanar reformat: one axis or oblique plane through a volume with a grey window.
+    Mpr(Box<mpr::RenderMprArgs>),
     /// Screen-space ambient occlusion of a mesh (Crytek, Alchemy, HBAO, StarCraft II, GTAO), or its ray-traced reference.
     Ao(Box<ao::RenderAoArgs>),
 }
@@ -106,6 +109,7 @@ fn main() -> ExitCode {
         Command::Render { what: RenderWhat::Env(a) } => env::run_render(&a),
         Command::Render { what: RenderWhat::Scene(a) } => scene::run_render(&a),
         Command::Render { what: RenderWhat::Ao(a) } => ao::run_render(&a),
+        Command::Render { what: RenderWhat::Mpr(a) } => mpr::run(&a),
         Command::Demo { out, size } => demo::run(&out, &size),
         Command::Bench { what: BenchWhat::Volume(a) } => bench::run(&a),
         Command::Bench { what: BenchWhat::Env(a) } => env::run_bench(&a),

@@ -9,6 +9,7 @@ use mobivis_gpu::{Gpu, GpuError, OffscreenTarget};
 use mobivis_io::{RawParams, ReadOptions};
 use mobivis_render::frame::FrameStats;
 use mobivis_render::volume::VolumePath;
+use mobivis_render::volume::{SliceRenderer, SliceVolume};
 use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame};
 
 use crate::errors::bad;
@@ -124,8 +125,9 @@ pub(crate) struct RenderVolumeArgs {
 /// How a volume goes on the GPU.
 #[derive(Debug, Clone, clap::Args)]
 pub(crate) struct VolumeGpuArgs {
-    /// Texture layout on the GPU: auto (a 3D texture where it holds the volume, else a mosaic of 2D slices), 3d or
-    /// mosaic.
+    /// Texture layout and renderer: auto (ray casting a 3D texture where it holds the volume, else a mosaic of 2D
+    /// slices), 3d, mosaic, slices2d (2D axis-aligned slice stacks, three mosaics) or slices3d (view-aligned slices
+    /// through a 3D texture or mosaic); the slice paths render composite, mip and minip.
     #[arg(long, default_value = "auto")]
     pub(crate) path: String,
     /// Block compression of the slices: auto (only when full precision and 8 bits are over the budget), none, bc4,
@@ -136,12 +138,24 @@ pub(crate) struct VolumeGpuArgs {
     /// minimal); over it the volume is stored with fewer bits, compressed or downsampled, and a note says so.
     #[arg(long, value_name = "MB")]
     pub(crate) gpu_memory: Option<u64>,
+    /// Pack four consecutive slices into the RGBA channels of each mosaic tile (8 bits each; a quarter of the tiles,
+    /// one fetch for both slices of most samples).
+    #[arg(long)]
+    pub(crate) pack_slices: bool,
 }
 
 impl VolumeGpuArgs {
+    /// The renderer `--path` names.
+    pub(crate) fn renderer(&self) -> Result<Renderer> {
+        Ok(parse_path(&self.path)?.1)
+    }
+
     /// The request these options make (checked before the GPU is opened).
     pub(crate) fn request(&self) -> Result<VolumeRequest> {
-        let path = parse_path(&self.path)?;
+        let (path, renderer) = parse_path(&self.path)?;
+        if renderer == Renderer::Slices2d && self.pack_slices {
+            return Err(bad("--pack-slices: the 2D slice stacks keep one slice per tile"));
+        }
         let compress: Compress = self.compress.parse().map_err(|e: String| bad(format!("--compress: {e}")))?;
         let budget = match self.gpu_memory {
             Some(0) => return Err(bad("--gpu-memory must be at least 1 MB")),
@@ -149,13 +163,20 @@ impl VolumeGpuArgs {
             Some(mb) => Some(mb << 20),
             None => None,
         };
-        Ok(VolumeRequest { path, compress, budget })
+        Ok(VolumeRequest { path, compress, budget, pack: self.pack_slices })
     }
 }
 
-/// Parses `--path`.
-pub(crate) fn parse_path(s: &str) -> Result<VolumePath> {
-    s.parse().map_err(|e: String| bad(format!("--path: {e}")))
+/// Parses `--path`: a texture layout for the ray caster, or a slice renderer.
+pub(crate) fn parse_path(s: &str) -> Result<(VolumePath, Renderer)> {
+    match s.trim().to_ascii_lowercase().as_str() {
+        "slices2d" => Ok((VolumePath::Mosaic, Renderer::Slices2d)),
+        "slices3d" => Ok((VolumePath::Auto, Renderer::Slices3d)),
+        other => other
+            .parse()
+            .map(|p| (p, Renderer::Raycast))
+            .map_err(|e: String| bad(format!("--path: {e}, slices2d or slices3d"))),
+    }
 }
 
 /// The encoder of a block format (etcpak or astcenc, behind our trait).
@@ -171,45 +192,135 @@ pub(crate) fn describe(name: &str, v: &Volume) -> String {
     format!("{name}: {x}×{y}×{z} {}, spacing {:.3}×{:.3}×{:.3} mm, values {lo}…{hi}", v.voxel_type(), s.x, s.y, s.z)
 }
 
-/// A GPU ready to ray cast one volume.
+/// Which renderer draws the volume.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Renderer {
+    /// The ray caster (3D texture or mosaic).
+    Raycast,
+    /// 2D axis-aligned slice stacks (three mosaics).
+    Slices2d,
+    /// 3D view-aligned slices through one texture.
+    Slices3d,
+}
+
+/// A GPU ready to render one volume.
 pub(crate) struct GpuVolume {
     pub(crate) caster: VolumeRaycaster,
-    pub(crate) texture: VolumeTexture,
+    kind: Kind,
+    /// The renderer and texture layout taken and why.
+    pub(crate) choice: String,
+}
+
+enum Kind {
+    Ray(Box<VolumeTexture>),
+    Slices(SliceRenderer, SliceVolume),
 }
 
 impl GpuVolume {
     /// Uploads `asset` where given and the adapter samples it, else plans
-    /// `vol` for `req` (with a note when a baked asset had to be re-planned).
-    pub(crate) fn new(gpu: &Gpu, vol: &Volume, req: &VolumeRequest, asset: Option<&VolumeAsset>) -> Result<Self> {
+    /// `vol` for `req` (with a note when a baked asset had to be re-planned);
+    /// the slice renderers take `vol` as planned for them.
+    pub(crate) fn new(
+        gpu: &Gpu,
+        vol: &Volume,
+        req: &VolumeRequest,
+        renderer: Renderer,
+        asset: Option<&VolumeAsset>,
+    ) -> Result<Self> {
         let caster = VolumeRaycaster::new(gpu)?;
-        let texture = match asset.map(|a| VolumeTexture::from_asset(gpu, a)) {
-            Some(Ok(mut t)) => {
-                t.choice = format!("baked: {}", t.choice);
-                t
-            }
-            Some(Err(GpuError::Unsupported(why))) => {
-                let mut t = VolumeTexture::upload_with(gpu, vol, req, &codecs)?;
-                t.notes.insert(
-                    0,
-                    format!("the baked layout does not suit this adapter ({why}): re-planned from its voxels"),
-                );
-                t
-            }
-            Some(Err(e)) => return Err(e.into()),
-            None => VolumeTexture::upload_with(gpu, vol, req, &codecs)?,
+        let upload = |req: &VolumeRequest| -> Result<VolumeTexture> {
+            Ok(match asset.map(|a| VolumeTexture::from_asset(gpu, a)) {
+                Some(Ok(mut t)) => {
+                    t.choice = format!("baked: {}", t.choice);
+                    t
+                }
+                Some(Err(GpuError::Unsupported(why))) => {
+                    let mut t = VolumeTexture::upload_with(gpu, vol, req, &codecs)?;
+                    t.notes.insert(
+                        0,
+                        format!("the baked layout does not suit this adapter ({why}): re-planned from its voxels"),
+                    );
+                    t
+                }
+                Some(Err(e)) => return Err(e.into()),
+                None => VolumeTexture::upload_with(gpu, vol, req, &codecs)?,
+            })
         };
-        Ok(GpuVolume { caster, texture })
+        let (kind, choice) = match renderer {
+            Renderer::Raycast => {
+                let t = upload(req)?;
+                let c = t.choice.clone();
+                (Kind::Ray(Box::new(t)), c)
+            }
+            Renderer::Slices3d => {
+                let t = upload(req)?;
+                let c = format!("slices3d: view-aligned planes through {}", t.choice);
+                (Kind::Slices(SliceRenderer::new(gpu)?, SliceVolume::ViewAligned(Box::new(t))), c)
+            }
+            Renderer::Slices2d => {
+                if asset.is_some() {
+                    return Err(bad("2D slice stacks are built from the source volume, not a baked asset"));
+                }
+                // Three mosaics share the budget.
+                let budget = req.budget.unwrap_or(mobivis_render::volume::default_budget(gpu.tier())) / 3;
+                let each = VolumeRequest { path: VolumePath::Mosaic, budget: Some(budget.max(1)), ..*req };
+                let stacks = SliceVolume::stacks(vol, |v| VolumeTexture::upload_with(gpu, v, &each, &codecs))?;
+                let c = format!(
+                    "slices2d: three axis-aligned stacks (3× the memory, {:.1} MB) of {}",
+                    stacks.gpu_bytes() as f64 / 1e6,
+                    stacks.main().choice
+                );
+                (Kind::Slices(SliceRenderer::new(gpu)?, stacks), c)
+            }
+        };
+        Ok(GpuVolume { caster, kind, choice })
+    }
+
+    /// The texture holding the volume as loaded (for slice stacks, the z stack).
+    pub(crate) fn texture(&self) -> &VolumeTexture {
+        match &self.kind {
+            Kind::Ray(t) => t.as_ref(),
+            Kind::Slices(_, v) => v.main(),
+        }
+    }
+
+    /// Bytes on the GPU.
+    pub(crate) fn gpu_bytes(&self) -> u64 {
+        match &self.kind {
+            Kind::Ray(t) => t.gpu_bytes(),
+            Kind::Slices(_, v) => v.gpu_bytes(),
+        }
     }
 
     pub(crate) fn geometry(&self) -> Geometry {
-        Geometry { dims: self.texture.dims, extent: self.texture.extent, spacing: self.texture.spacing }
+        let t = self.texture();
+        Geometry { dims: t.dims, extent: t.extent, spacing: t.spacing }
+    }
+
+    /// Draws one frame into `target` (`lut` from [`Self::lut`], used by the ray caster).
+    pub(crate) fn frame(
+        &self,
+        gpu: &Gpu,
+        lut: &mobivis_gpu::wgpu::Texture,
+        s: &RaycastSettings,
+        target: &OffscreenTarget,
+    ) -> Result<FrameStats> {
+        Ok(match &self.kind {
+            Kind::Ray(t) => render_volume_frame(gpu, &self.caster, t, lut, s, target)?,
+            Kind::Slices(r, v) => r.render(gpu, v, s, target)?,
+        })
+    }
+
+    /// The transfer-function table of `s`.
+    pub(crate) fn lut(&self, gpu: &Gpu, s: &RaycastSettings) -> Result<mobivis_gpu::wgpu::Texture> {
+        Ok(self.caster.lut_texture(gpu, self.texture(), s)?)
     }
 
     /// Renders one frame and reads it back.
     pub(crate) fn render(&self, gpu: &Gpu, s: &RaycastSettings) -> Result<(Vec<u8>, FrameStats)> {
-        let lut = self.caster.lut_texture(gpu, &self.texture, s)?;
+        let lut = self.lut(gpu, s)?;
         let target = OffscreenTarget::new(gpu, s.width, s.height, "volume frame")?;
-        let stats = render_volume_frame(gpu, &self.caster, &self.texture, &lut, s, &target)?;
+        let stats = self.frame(gpu, &lut, s, &target)?;
         Ok((target.read(gpu)?, stats))
     }
 }
@@ -241,6 +352,7 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
     // flag on every device; a downsampled upload re-derives the geometry.
     let mut p = prepare(&vol, Geometry::of(&vol), &a.view)?;
     let req = a.gpu.request()?;
+    let renderer = a.gpu.renderer()?;
     let pixels = if a.cpu {
         let t = std::time::Instant::now();
         let range = asset.as_ref().map_or(vol.range(), |a| a.range);
@@ -251,12 +363,12 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
         let gpu = Gpu::from_env()?;
         let c = gpu.capabilities();
         println!("gpu: {} ({}, tier {})", c.adapter, c.backend, c.tier);
-        let gv = GpuVolume::new(&gpu, &vol, &req, asset.as_ref())?;
-        println!("path: {}", gv.texture.choice);
-        for n in &gv.texture.notes {
+        let gv = GpuVolume::new(&gpu, &vol, &req, renderer, asset.as_ref())?;
+        println!("path: {}", gv.choice);
+        for n in &gv.texture().notes {
             println!("note: {n}");
         }
-        if gv.texture.dims != vol.dims() {
+        if gv.texture().dims != vol.dims() {
             p = prepare(&vol, gv.geometry(), &a.view)?;
         }
         let (px, stats) = gv.render(&gpu, &p.settings)?;

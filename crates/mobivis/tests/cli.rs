@@ -122,10 +122,10 @@ fn read_png(p: &Path) -> image::RgbaImage {
 
 /// Exact-mode MIP through the CLI (texture `path`) against the maximum
 /// projection computed directly from the voxels: RMS ≤ 1/255 of the window.
-fn check_exact_mip(file: &Path, view: &str, path: &str) {
+fn check_exact_mip(file: &Path, view: &str, path: &str, extra: &[&str]) {
     let dir = scratch("exact");
     let out = dir.join("mip.png");
-    let o = mobivis(&[
+    let args = [
         "render",
         "volume",
         file.to_str().unwrap(),
@@ -138,7 +138,8 @@ fn check_exact_mip(file: &Path, view: &str, path: &str) {
         path,
         "-o",
         out.to_str().unwrap(),
-    ]);
+    ];
+    let o = mobivis(&[&args[..], extra].concat());
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("path: {path}")), "the CLI says which path");
     let img = read_png(&out);
@@ -166,7 +167,7 @@ fn check_exact_mip(file: &Path, view: &str, path: &str) {
         }
     }
     let rms = (sq / (d[ca] * d[ra]) as f64).sqrt();
-    eprintln!("{} {view} {path}: exact MIP RMS {rms:.3} (of 255)", file.display());
+    eprintln!("{} {view} {path} {extra:?}: exact MIP RMS {rms:.3} (of 255)", file.display());
     assert!(rms <= 1.0, "{} {path}: RMS {rms:.3} > 1/255 of the window", file.display());
 }
 
@@ -177,9 +178,17 @@ fn exact_mip_of_real_volumes_equals_voxel_maximum() {
         return;
     }
     for path in ["3d", "mosaic"] {
-        check_exact_mip(&data.join("volumes/cranium_ct.nhdr"), "+z", path);
-        check_exact_mip(&data.join("volumes/ch2.nii.gz"), "-x", path);
-        check_exact_mip(&data.join("volumes/heart.vtk"), "+y", path);
+        check_exact_mip(&data.join("volumes/cranium_ct.nhdr"), "+z", path, &[]);
+        check_exact_mip(&data.join("volumes/ch2.nii.gz"), "-x", path, &[]);
+        check_exact_mip(&data.join("volumes/heart.vtk"), "+y", path, &[]);
+    }
+    // Four slices per RGBA tile (the CT quantized to 8 bits: half a level of its window at most).
+    check_exact_mip(&data.join("volumes/cranium_ct.nhdr"), "+z", "mosaic", &["--pack-slices"]);
+    check_exact_mip(&data.join("volumes/ch2.nii.gz"), "-x", "mosaic", &["--pack-slices"]);
+    // The slice renderers: 2D stacks and view-aligned planes on voxel centres.
+    for path in ["slices2d", "slices3d"] {
+        check_exact_mip(&data.join("volumes/cranium_ct.nhdr"), "+z", path, &[]);
+        check_exact_mip(&data.join("volumes/ch2.nii.gz"), "-x", path, &[]);
     }
 }
 
@@ -979,4 +988,71 @@ fn a_volume_over_the_budget_still_renders_and_says_what_was_reduced() {
         ],
         &dir.join("z.png"),
     );
+}
+
+#[test]
+fn mpr_axis_planes_are_the_voxels_and_bad_planes_exit_2() {
+    let dir = scratch("mpr");
+    let raw = dir.join("ball.raw");
+    raw_fixture(&raw, [40, 36, 30]);
+    let vol = mobivis_io::read_volume(
+        &raw,
+        &mobivis_io::ReadOptions {
+            raw: Some(mobivis_io::RawParams {
+                dims: [40, 36, 30],
+                voxel: "u8".parse().unwrap(),
+                spacing: [1.0, 1.0, 1.0],
+                offset: 0,
+                big_endian: false,
+            }),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let base = [raw.to_str().unwrap(), "--raw-dims", "40,36,30", "--raw-type", "u8"];
+    let out = dir.join("mpr.png");
+    let mpr = |extra: &[&str]| {
+        let mut a = vec!["render", "mpr"];
+        a.extend_from_slice(&base);
+        a.extend_from_slice(extra);
+        mobivis(&a)
+    };
+    // The CPU twin always; the GPU where there is one (mosaic path: every tier).
+    let mut runs = vec![vec!["--cpu"]];
+    if mobivis_gpu::test_gpu().is_some() {
+        runs.push(vec!["--path", "mosaic"]);
+    }
+    for extra in runs {
+        let o = mpr(&[
+            &["--view", "+z", "--slice", "11", "--window", "0,255", "-o", out.to_str().unwrap()][..],
+            &extra[..],
+        ]
+        .concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        let img = read_png(&out);
+        assert_eq!((img.width(), img.height()), (40, 36));
+        // Row 0 is y = 35 (the exact mode's orientation), column i is x = i.
+        for (x, y) in [(0u32, 0u32), (20, 18), (39, 35), (7, 30)] {
+            let v = vol.voxel(x as i64, (35 - y) as i64, 11);
+            let got = img.get_pixel(x, y)[0];
+            assert!((got as f32 - v).abs() <= 1.0, "{extra:?} pixel ({x}, {y}): {got}, voxel {v}");
+        }
+    }
+    let bad = dir.join("bad.png");
+    let b = bad.to_str().unwrap();
+    for extra in [
+        vec!["--slice", "30", "-o", b],
+        vec!["--wl", "0,40", "-o", b],
+        vec!["--normal", "0,0,0", "-o", b],
+        vec!["--size", "64x64", "-o", b],
+        vec!["--normal", "0,1,1", "--slice", "3", "-o", b],
+        vec!["--window", "5,5", "-o", b],
+        vec!["--path", "slices2d", "-o", b],
+        vec!["--view", "+w", "-o", b],
+    ] {
+        let mut a = vec!["render", "mpr"];
+        a.extend_from_slice(&base);
+        a.extend_from_slice(&extra);
+        assert_bad_input(&a, &bad);
+    }
 }

@@ -1,6 +1,9 @@
 //! Volume rendering: the GPU twin of a [`Volume`](mobivis_data::Volume) and the ray caster.
 
+mod slices;
 mod texture;
+
+pub use slices::{MAX_PLANES, SLICES_WGSL, SliceRenderer, SliceVolume};
 
 pub use texture::{
     MosaicLayout, TextureEncoding, VolumeLayout, VolumePath, VolumeTexture, default_budget, mosaic_layers, plan,
@@ -30,18 +33,20 @@ fn sample_tc(tc: vec3f) -> f32 {
 /// two neighbouring slices' tiles (clamped half a texel inside, as
 /// clamp-to-edge does, the border keeping the footprint in the tile) and a
 /// lerp between them. Tiles are `p.mosaic.zw` texels apart (the slice,
-/// its border and any padding to whole compression blocks).
+/// its border and any padding to whole compression blocks); with
+/// `p.mosaic_page.w` = 4, four slices share a tile in its RGBA channels.
 const SAMPLE_MOSAIC: &str = "@group(0) @binding(1) var volume: texture_2d_array<f32>;
 
-fn slice_value(xy: vec2f, s: i32) -> f32 {
+// The texel of tile `g` at xy in [0, 1]² (bilinear within the tile).
+fn tile_texel(xy: vec2f, g: i32) -> vec4f {
     let per = i32(p.mosaic.y);
-    let page = s / per;
-    let k = s - page * per;
+    let page = g / per;
+    let k = g - page * per;
     let row = i32(p.mosaic.x);
     let corner = vec2f(f32(k % row), f32(k / row)) * p.mosaic.zw;
     let dims = vec2f(1.0) / p.texel.xy;
     let t = corner + vec2f(1.0) + clamp(xy * dims, vec2f(0.5), dims - vec2f(0.5));
-    return dot(textureSampleLevel(volume, volume_sampler, t / p.mosaic_page.xy, page, 0.0), p.channels);
+    return textureSampleLevel(volume, volume_sampler, t / p.mosaic_page.xy, page, 0.0);
 }
 
 fn sample_tc(tc: vec3f) -> f32 {
@@ -50,7 +55,21 @@ fn sample_tc(tc: vec3f) -> f32 {
     let z0 = floor(z);
     let s0 = i32(z0);
     let s1 = min(s0 + 1, i32(depth) - 1);
-    return mix(slice_value(tc.xy, s0), slice_value(tc.xy, s1), z - z0);
+    if (p.mosaic_page.w > 1.5) {
+        // Four slices per tile in RGBA: both slices from one fetch unless
+        // s1 starts the next tile (then its channel 0).
+        let g0 = s0 / 4;
+        let t0 = tile_texel(tc.xy, g0);
+        let v0 = t0[s0 - 4 * g0];
+        var v1 = v0;
+        if (s1 / 4 == g0) {
+            v1 = t0[s1 - 4 * g0];
+        } else {
+            v1 = tile_texel(tc.xy, s1 / 4).x;
+        }
+        return mix(v0, v1, z - z0);
+    }
+    return mix(dot(tile_texel(tc.xy, s0), p.channels), dot(tile_texel(tc.xy, s1), p.channels), z - z0);
 }
 ";
 
@@ -64,7 +83,7 @@ pub fn raycast_wgsl(mosaic: bool) -> String {
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
-struct Params {
+pub(crate) struct Params {
     eye: [f32; 4],
     forward: [f32; 4],
     right: [f32; 4],
@@ -98,7 +117,34 @@ pub struct VolumeRaycaster {
     lut_sampler: wgpu::Sampler,
 }
 
-fn linear_sampler(gpu: &Gpu, label: &str) -> wgpu::Sampler {
+/// The transfer-function table of `settings` over the value `range`
+/// (RGBA16F, [`LUT_SIZE`] × 1).
+pub(crate) fn lut_texture(gpu: &Gpu, range: (f32, f32), settings: &RaycastSettings) -> Result<wgpu::Texture, GpuError> {
+    let lut = settings.lut(range);
+    let texels: Vec<half::f16> = lut.iter().flatten().map(|&v| half::f16::from_f32(v)).collect();
+    let tex = gpu.scoped("transfer-function table", || {
+        gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("transfer-function table"),
+            size: wgpu::Extent3d { width: LUT_SIZE as u32, height: 1, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba16Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        })
+    })?;
+    gpu.queue.write_texture(
+        tex.as_image_copy(),
+        bytemuck::cast_slice(&texels),
+        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(LUT_SIZE as u32 * 8), rows_per_image: None },
+        wgpu::Extent3d { width: LUT_SIZE as u32, height: 1, depth_or_array_layers: 1 },
+    );
+    Ok(tex)
+}
+
+/// A clamp-to-edge bilinear sampler.
+pub(crate) fn linear_sampler(gpu: &Gpu, label: &str) -> wgpu::Sampler {
     gpu.device.create_sampler(&wgpu::SamplerDescriptor {
         label: Some(label),
         address_mode_u: wgpu::AddressMode::ClampToEdge,
@@ -167,27 +213,7 @@ impl VolumeRaycaster {
         vol: &VolumeTexture,
         settings: &RaycastSettings,
     ) -> Result<wgpu::Texture, GpuError> {
-        let lut = settings.lut(vol.range);
-        let texels: Vec<half::f16> = lut.iter().flatten().map(|&v| half::f16::from_f32(v)).collect();
-        let tex = gpu.scoped("transfer-function table", || {
-            gpu.device.create_texture(&wgpu::TextureDescriptor {
-                label: Some("transfer-function table"),
-                size: wgpu::Extent3d { width: LUT_SIZE as u32, height: 1, depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::Rgba16Float,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                view_formats: &[],
-            })
-        })?;
-        gpu.queue.write_texture(
-            tex.as_image_copy(),
-            bytemuck::cast_slice(&texels),
-            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(LUT_SIZE as u32 * 8), rows_per_image: None },
-            wgpu::Extent3d { width: LUT_SIZE as u32, height: 1, depth_or_array_layers: 1 },
-        );
-        Ok(tex)
+        lut_texture(gpu, vol.range, settings)
     }
 
     /// A bind group for one volume, table and settings (the uniform buffer
@@ -255,7 +281,7 @@ impl VolumeRaycaster {
     }
 }
 
-fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
+pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
     let rp = s.camera.ray_params(s.width, s.height);
     let ext = vol.extent;
     let d = vol.dims;
@@ -287,7 +313,7 @@ fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
             VolumeLayout::Texture3d => [0.0; 4],
         },
         mosaic_page: match vol.layout {
-            VolumeLayout::Mosaic(m) => [m.width as f32, m.height as f32, m.dims[2] as f32, 0.0],
+            VolumeLayout::Mosaic(m) => [m.width as f32, m.height as f32, m.dims[2] as f32, m.channels as f32],
             VolumeLayout::Texture3d => [0.0; 4],
         },
         channels: match vol.texel_format {

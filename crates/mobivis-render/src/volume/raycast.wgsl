@@ -21,7 +21,7 @@ struct Params {
     flags: vec4u,      // x mode, y jitter, z shade, w max samples
     lut: vec4f,        // x LUT size
     mosaic: vec4f,     // mosaic: x tiles per row, y tiles per page, zw tile stride (texels)
-    mosaic_page: vec4f,// mosaic: x page width, y page height, z slices
+    mosaic_page: vec4f,// mosaic: x page width, y page height, z slices, w slices per tile (1, or 4 in RGBA)
     channels: vec4f,   // weights of the texel's channels (R; or the mean of RGB for BC1 / ETC2)
     tc_scale: vec4f,   // 3D: xyz texture coordinates of the volume's far corner (padding to whole blocks)
 };

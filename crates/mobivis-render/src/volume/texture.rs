@@ -99,6 +99,7 @@ pub fn wgpu_format(f: TexelFormat) -> wgpu::TextureFormat {
     let astc = |block| T::Astc { block, channel: AstcChannel::Unorm };
     match f {
         TexelFormat::R8Unorm => T::R8Unorm,
+        TexelFormat::Rgba8Unorm => T::Rgba8Unorm,
         TexelFormat::R16Unorm => T::R16Unorm,
         TexelFormat::R16Float => T::R16Float,
         TexelFormat::R32Float => T::R32Float,
@@ -130,7 +131,12 @@ impl VolumeTexture {
     /// budget ([`VolumePath::Auto`] chooses, and [`Self::choice`] says what
     /// and why). Block compression needs an encoder: see [`Self::upload_with`].
     pub fn upload_path(gpu: &Gpu, vol: &Volume, path: VolumePath) -> Result<Self, GpuError> {
-        Self::upload_with(gpu, vol, &VolumeRequest { path, compress: Compress::None, budget: None }, &|_| None)
+        Self::upload_with(
+            gpu,
+            vol,
+            &VolumeRequest { path, compress: Compress::None, budget: None, pack: false },
+            &|_| None,
+        )
     }
 
     /// Plans `vol` for `req`, builds its texels (block formats encoded with
@@ -258,7 +264,13 @@ mod tests {
     #[test]
     fn every_texel_format_maps_to_a_wgpu_format_of_its_size() {
         use mobivis_data::gpu_volume::{TexelFormat, VolumeCodec};
-        let mut all = vec![TexelFormat::R8Unorm, TexelFormat::R16Unorm, TexelFormat::R16Float, TexelFormat::R32Float];
+        let mut all = vec![
+            TexelFormat::R8Unorm,
+            TexelFormat::Rgba8Unorm,
+            TexelFormat::R16Unorm,
+            TexelFormat::R16Float,
+            TexelFormat::R32Float,
+        ];
         all.extend(VolumeCodec::ALL.map(TexelFormat::Block));
         for f in all {
             let w = super::wgpu_format(f);
