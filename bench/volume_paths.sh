@@ -16,6 +16,6 @@ bin=target/release/mobivis
 backend="${MOBIVIS_BACKEND:-auto}"
 for file in cranium_ct.nhdr mni_icbm152_t1_tal_nlin_sym_09a_converted.nii.gz; do
   name="${file%%.*}"
-  "$bin" bench volume --input "$data/$file" --compare-paths --size "${SIZE:-256x256}" \
+  "$bin" bench volume --input "$data/$file" --compare-paths --no-skip --size "${SIZE:-256x256}" \
     --frames "${FRAMES:-10}" --warmup 2 --json "$out/$name-$backend.json" | tee "$out/$name-$backend.txt"
 done

@@ -2,6 +2,7 @@
 //! (`mobivis-render/src/volume/raycast.wgsl`), one pixel at a time.
 
 use glam::Vec3;
+use mobivis_data::bricks::BrickGrid;
 use mobivis_data::raycast::{LUT_SIZE, gradient_epsilon, intersect_box, jitter, sample_count};
 use mobivis_data::transfer::lut_lookup;
 use mobivis_data::{RaycastSettings, RenderMode, Volume};
@@ -39,11 +40,44 @@ struct Ctx<'a> {
     lut_lo: f32,
     lut_inv: f32,
     grad_eps: f32,
+    skip: Option<Skip<'a>>,
+}
+
+/// Empty-space skipping for [`render_skipping`]: a brick grid and the
+/// occupancy of the settings' transfer function (or iso value).
+#[derive(Debug, Clone, Copy)]
+pub struct Skip<'a> {
+    /// The grid.
+    pub grid: &'a BrickGrid,
+    /// 1 where rays sample the brick, 0 where they jump over it.
+    pub occupancy: &'a [u8],
 }
 
 impl Ctx<'_> {
     fn tc(&self, p: Vec3) -> Vec3 {
         p / self.extent + 0.5
+    }
+
+    /// Where the ray `o + t·dir` leaves the brick holding `p`, when that
+    /// brick is empty (the shader's `brick_at`, same formulas; the shader reads
+    /// the occupancy once per brick, which takes the same samples).
+    fn empty_brick_exit(&self, o: Vec3, dir: Vec3, p: Vec3) -> Option<f32> {
+        let sk = self.skip?;
+        let g = sk.grid;
+        let vd = Vec3::new(g.volume_dims[0] as f32, g.volume_dims[1] as f32, g.volume_dims[2] as f32);
+        let bd = Vec3::new(g.dims[0] as f32, g.dims[1] as f32, g.dims[2] as f32);
+        let bs = g.brick as f32;
+        let b = (self.tc(p) * vd / bs).floor().clamp(Vec3::ZERO, bd - 1.0);
+        let i = ((b.z * bd.y + b.y) * bd.x + b.x) as usize;
+        if sk.occupancy[i] != 0 {
+            return None;
+        }
+        let lo = (b * bs / vd - 0.5) * self.extent;
+        let hi = (((b + 1.0) * bs).min(vd) / vd - 0.5) * self.extent;
+        let d = dir.to_array().map(|c| if c.abs() < 1e-8 { if c < 0.0 { -1e-8 } else { 1e-8 } } else { c });
+        let d = Vec3::from_array(d);
+        let t = (Vec3::select(d.cmpgt(Vec3::ZERO), hi, lo) - o) / d;
+        Some(t.min_element())
     }
 
     fn value(&self, p: Vec3) -> f32 {
@@ -78,26 +112,40 @@ impl Ctx<'_> {
         ((v - lo) / (hi - lo).max(1e-20)).clamp(0.0, 1.0)
     }
 
-    fn pixel(&self, px: u32, py: u32) -> [f32; 3] {
+    /// The pixel's colour and the samples its ray took.
+    fn pixel(&self, px: u32, py: u32) -> ([f32; 3], u64) {
         let s = self.s;
         let (o, dir) = s.camera.ray(px as f32, py as f32, s.width, s.height);
         let (tn, tf) = intersect_box(o, dir, self.extent * 0.5);
         let t0 = tn.max(0.0);
         if tf <= t0 {
-            return [0.0; 3];
+            return ([0.0; 3], 0);
         }
         let n = sample_count(t0, tf, s.step);
         if n == 0 {
-            return [0.0; 3];
+            return ([0.0; 3], 0);
         }
         let j = if s.jitter { jitter(px, py) } else { 0.5 };
         let at = |k: f32| o + dir * (t0 + (k + j) * s.step);
+        // The next sample index: k + 1, or past the empty brick holding sample k.
+        let next = |k: u32, p: Vec3| -> Option<u32> {
+            let te = self.empty_brick_exit(o, dir, p)?;
+            Some((((te - t0) / s.step - j).ceil().max(0.0) as u32).max(k + 1))
+        };
+        let mut taken = 0u64;
         match s.mode {
             RenderMode::Composite => {
                 let mut c = Vec3::ZERO;
                 let mut a = 0.0f32;
-                for k in 0..n {
+                let mut k = 0;
+                while k < n {
                     let p = at(k as f32);
+                    if let Some(kn) = next(k, p) {
+                        k = kn;
+                        continue;
+                    }
+                    k += 1;
+                    taken += 1;
                     let v = self.value(p);
                     let e = lut_lookup(&self.lut, (v - self.lut_lo) * self.lut_inv);
                     if e[3] > 0.0 {
@@ -112,7 +160,7 @@ impl Ctx<'_> {
                         }
                     }
                 }
-                c.min(Vec3::ONE).to_array()
+                (c.min(Vec3::ONE).to_array(), taken)
             }
             RenderMode::Mip | RenderMode::MinIp | RenderMode::Average => {
                 let mut acc = match s.mode {
@@ -131,11 +179,17 @@ impl Ctx<'_> {
                 if s.mode == RenderMode::Average {
                     acc /= n as f32;
                 }
-                [self.window(acc); 3]
+                ([self.window(acc); 3], n as u64)
             }
             RenderMode::Iso => {
-                for k in 0..n {
+                let mut k = 0;
+                while k < n {
                     let t = t0 + (k as f32 + j) * s.step;
+                    if let Some(kn) = next(k, o + dir * t) {
+                        k = kn;
+                        continue;
+                    }
+                    taken += 1;
                     if self.value(o + dir * t) >= s.iso {
                         let mut b = t;
                         if k > 0 {
@@ -150,10 +204,11 @@ impl Ctx<'_> {
                             }
                         }
                         let rgb = self.shade(Vec3::from_array(s.iso_color), o + dir * b, dir);
-                        return rgb.min(Vec3::ONE).to_array();
+                        return (rgb.min(Vec3::ONE).to_array(), taken + 8);
                     }
+                    k += 1;
                 }
-                [0.0; 3]
+                ([0.0; 3], taken)
             }
         }
     }
@@ -167,6 +222,18 @@ pub fn render(vol: &Volume, settings: &RaycastSettings) -> Vec<u8> {
 /// [`render`] with the transfer function spread over `range` instead of
 /// the volume's own (a decoded compressed volume keeps its source's range).
 pub fn render_in_range(vol: &Volume, settings: &RaycastSettings, range: (f32, f32)) -> Vec<u8> {
+    render_skipping(vol, settings, range, None).0
+}
+
+/// [`render_in_range`] with empty-space skipping where `skip` is given
+/// (composite and iso; the projections sample everything), and the samples
+/// the rays took — the CPU twin of the ray caster's skipping.
+pub fn render_skipping(
+    vol: &Volume,
+    settings: &RaycastSettings,
+    range: (f32, f32),
+    skip: Option<Skip<'_>>,
+) -> (Vec<u8>, u64) {
     let span = (range.1 - range.0).max(1e-20);
     let d = vol.dims();
     let ctx = Ctx {
@@ -178,22 +245,26 @@ pub fn render_in_range(vol: &Volume, settings: &RaycastSettings, range: (f32, f3
         lut_lo: range.0,
         lut_inv: 1.0 / span,
         grad_eps: gradient_epsilon(range, vol.spacing().min_element()),
+        skip,
     };
     debug_assert_eq!(ctx.lut.len(), LUT_SIZE);
     let (w, h) = (settings.width, settings.height);
-    let rows: Vec<Vec<u8>> = (0..h)
+    let rows: Vec<(Vec<u8>, u64)> = (0..h)
         .into_par_iter()
         .map(|py| {
             let mut row = Vec::with_capacity(w as usize * 4);
+            let mut taken = 0;
             for px in 0..w {
-                let c = ctx.pixel(px, py);
+                let (c, n) = ctx.pixel(px, py);
+                taken += n;
                 row.extend(c.map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8));
                 row.push(255);
             }
-            row
+            (row, taken)
         })
         .collect();
-    rows.concat()
+    let samples = rows.iter().map(|r| r.1).sum();
+    (rows.into_iter().flat_map(|r| r.0).collect(), samples)
 }
 
 /// The CPU twin of the MPR pass: pixel `(px, py)` of `plane` is the

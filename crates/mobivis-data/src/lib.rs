@@ -14,6 +14,7 @@
 //! never panic on user data.
 
 pub mod ao;
+pub mod bricks;
 pub mod camera;
 pub mod env;
 pub mod gbuffer;

@@ -79,7 +79,23 @@ pub fn render_volume_frame(
     settings: &RaycastSettings,
     target: &OffscreenTarget,
 ) -> Result<FrameStats, GpuError> {
-    let bind = caster.bind(gpu, vol, lut, settings)?;
+    render_volume_frame_skipping(gpu, caster, vol, lut, settings, None, target)
+}
+
+/// [`render_volume_frame`] with empty-space skipping over `skip`. The
+/// stats' `samples` stay the count without skipping (the GPU does not
+/// count); `mobivis_bake::raycast::render_skipping` counts the samples the
+/// rays take.
+pub fn render_volume_frame_skipping(
+    gpu: &Gpu,
+    caster: &VolumeRaycaster,
+    vol: &VolumeTexture,
+    lut: &wgpu::Texture,
+    settings: &RaycastSettings,
+    skip: Option<&crate::volume::SkipTexture>,
+    target: &OffscreenTarget,
+) -> Result<FrameStats, GpuError> {
+    let bind = caster.bind_skipping(gpu, vol, lut, settings, skip)?;
     let mut timer = GpuTimer::new(gpu, 1);
     let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("volume frame") });
     caster.record(&mut enc, target, vol, &bind, &mut timer)?;

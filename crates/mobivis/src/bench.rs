@@ -8,6 +8,7 @@ use mobivis_data::{Camera, Orbit, RenderMode, Volume, synthetic};
 use mobivis_gpu::Gpu;
 use serde_json::json;
 
+use mobivis_bake::raycast::Skip;
 use mobivis_data::gpu_volume::{Compress, TexelFormat, VolumeAsset, VolumeCodec, VolumeRequest};
 use mobivis_render::volume::{VolumeLayout, VolumePath, volume_caps};
 
@@ -35,6 +36,13 @@ pub(crate) struct BenchVolumeArgs {
     pub(crate) no_reference: bool,
     #[command(flatten)]
     pub(crate) gpu: VolumeGpuArgs,
+    /// Sample every step: no empty-space skipping.
+    #[arg(long)]
+    pub(crate) no_skip: bool,
+    /// Two runs, `mobivis/skip` and `mobivis/noskip`: frame times, and the samples the rays take at the first frame
+    /// (counted by the CPU twin), with and without empty-space skipping.
+    #[arg(long, conflicts_with = "compare_paths")]
+    pub(crate) compare_skip: bool,
     /// Measure every path the adapter has (3d, mosaic) × every texel format it samples there (uncompressed and each
     /// block format), each against the CPU reference and the uncompressed 3D path.
     #[arg(long)]
@@ -90,7 +98,9 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     let gpu = Gpu::from_env()?;
     let caps = gpu.capabilities().clone();
     let asked = a.gpu.request()?;
-    let requests: Vec<(VolumeRequest, Renderer)> = if a.compare_paths {
+    let requests: Vec<(VolumeRequest, Renderer, bool)> = if a.compare_skip {
+        vec![(asked, Renderer::Raycast, true), (asked, Renderer::Raycast, false)]
+    } else if a.compare_paths {
         let vc = volume_caps(&gpu);
         let mut paths = vec![VolumePath::Mosaic];
         if gpu.tier().has_3d_textures() {
@@ -98,27 +108,27 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
         }
         let mut v = vec![];
         for path in paths {
-            let ray = Renderer::Raycast;
-            v.push((VolumeRequest { path, compress: Compress::None, pack: false, ..asked }, ray));
+            let (ray, sk) = (Renderer::Raycast, !a.no_skip);
+            v.push((VolumeRequest { path, compress: Compress::None, pack: false, ..asked }, ray, sk));
             if path == VolumePath::Mosaic {
-                v.push((VolumeRequest { path, compress: Compress::None, pack: true, ..asked }, ray));
+                v.push((VolumeRequest { path, compress: Compress::None, pack: true, ..asked }, ray, sk));
             }
             for c in VolumeCodec::ALL {
                 let ok = if path == VolumePath::Mosaic { vc.has(c) } else { vc.has_3d(c) };
                 if ok {
-                    v.push((VolumeRequest { path, compress: Compress::Codec(c), pack: false, ..asked }, ray));
+                    v.push((VolumeRequest { path, compress: Compress::Codec(c), pack: false, ..asked }, ray, sk));
                 }
             }
         }
         // The slice renderers, uncompressed (composite, MIP and MinIP only).
         if matches!(a.view.mode, RenderMode::Composite | RenderMode::Mip | RenderMode::MinIp) {
             let plain = VolumeRequest { compress: Compress::None, pack: false, ..asked };
-            v.push((VolumeRequest { path: VolumePath::Mosaic, ..plain }, Renderer::Slices2d));
-            v.push((VolumeRequest { path: VolumePath::Auto, ..plain }, Renderer::Slices3d));
+            v.push((VolumeRequest { path: VolumePath::Mosaic, ..plain }, Renderer::Slices2d, false));
+            v.push((VolumeRequest { path: VolumePath::Auto, ..plain }, Renderer::Slices3d, false));
         }
         v
     } else {
-        vec![(asked, a.gpu.renderer()?)]
+        vec![(asked, a.gpu.renderer()?, !a.no_skip)]
     };
     println!(
         "\n{:<26} {:>9} {:>9} {:>11} {:>12} {:>8} {:>9} {:>8} {:>8} {:>6}",
@@ -131,8 +141,8 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     let mut first_plain: Option<Vec<u8>> = None;
     let mut reference = None;
     let mut footer = String::new();
-    for (req, renderer) in &requests {
-        let m = measure(&gpu, &vol, asset.as_ref(), req, *renderer, a, &mut reference)?;
+    for (req, renderer, skip) in &requests {
+        let m = measure(&gpu, &vol, asset.as_ref(), req, (*renderer, *skip), a, &mut reference)?;
         // Runs against their path's uncompressed full-precision run: block
         // formats and packed slices.
         let block = matches!(m.format, TexelFormat::Block(_) | TexelFormat::Rgba8Unorm);
@@ -212,7 +222,7 @@ fn measure(
     vol: &Volume,
     asset: Option<&VolumeAsset>,
     req: &VolumeRequest,
-    renderer: Renderer,
+    (renderer, skip): (Renderer, bool),
     a: &BenchVolumeArgs,
     reference: &mut Option<Vec<u8>>,
 ) -> Result<Measured> {
@@ -221,13 +231,14 @@ fn measure(
     let mut p = prepare(vol, geom, &a.view)?;
     let base = orbit(&a.view)?;
     let aspect = p.settings.width as f32 / p.settings.height as f32;
-    let lut = gv.lut(gpu, &p.settings)?;
+    let inputs = gv.inputs(gpu, &p.settings, skip)?;
     let target = mobivis_gpu::OffscreenTarget::new(gpu, p.settings.width, p.settings.height, "bench frame")?;
     let mut wall = Vec::new();
     let mut gpu_ms = Vec::new();
     let mut samples = 0u64;
     let mut psnr = None;
     let mut first = None;
+    let mut first_samples = None;
     for i in 0..a.warmup + a.frames {
         // Timed frame k is k° around the superior axis (VTK's benchmarks
         // rotate 1° per frame); warm-up frames stay at the start.
@@ -235,9 +246,18 @@ fn measure(
         if a.view.view.is_none() {
             p.settings.camera = Camera::orbit(vol.anatomical_axes(), geom.extent, o, a.view.ortho, aspect);
         }
-        let stats = gv.frame(gpu, &lut, &p.settings, &target)?;
+        let stats = gv.frame(gpu, &inputs, &p.settings, &target)?;
         if i == a.warmup {
             let got = target.read(gpu)?;
+            if a.compare_skip {
+                // The samples the rays take at this frame, by the CPU twin.
+                let sk = match (&inputs.grid, &inputs.occupancy) {
+                    (Some(grid), Some(occupancy)) => Some(Skip { grid, occupancy }),
+                    _ => None,
+                };
+                let range = gv.texture().range;
+                first_samples = Some(mobivis_bake::raycast::render_skipping(vol, &p.settings, range, sk).1);
+            }
             // The CPU reference of the full-resolution volume, once for every path.
             if !a.no_reference && gv.texture().notes.iter().all(|n| !n.starts_with("downsampled")) {
                 let want = reference.get_or_insert_with(|| mobivis_bake::raycast::render(vol, &p.settings));
@@ -255,7 +275,9 @@ fn measure(
     }
     wall.sort_by(f64::total_cmp);
     gpu_ms.sort_by(f64::total_cmp);
-    let spf = samples as f64 / a.frames as f64;
+    // Frame stats count samples without skipping; with --compare-skip the
+    // CPU twin's count of the first frame stands for every frame.
+    let spf = first_samples.map_or(samples as f64 / a.frames as f64, |n| n as f64);
     let s = &p.settings;
     let layout = match (renderer, gv.texture().layout) {
         (Renderer::Slices2d, _) => "slices2d",
@@ -266,6 +288,8 @@ fn measure(
     // With --compare-paths, `mobivis/PATH/FORMAT`; alone, `mobivis/PATH`.
     let name = if a.compare_paths {
         format!("mobivis/{layout}/{}", gv.texture().texel_format.name())
+    } else if a.compare_skip {
+        format!("mobivis/{}", if skip { "skip" } else { "noskip" })
     } else {
         format!("mobivis/{layout}")
     };
@@ -287,6 +311,8 @@ fn measure(
         "gpu_ms_p95": (!gpu_ms.is_empty()).then(|| percentile(&gpu_ms, 0.95)),
         "frames": a.frames,
         "samples_per_frame": spf,
+        "skip": inputs.skip.is_some(),
+        "occupancy_ms": inputs.occupancy_ms,
         "psnr_vs_reference": psnr.map(|v| if v.is_finite() { v } else { 99.0 }),
         "width": s.width,
         "height": s.height,

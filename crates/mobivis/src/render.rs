@@ -3,14 +3,16 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
+use mobivis_data::bricks::{BRICK, BrickGrid};
 use mobivis_data::gpu_volume::{Compress, SliceCodec, TexelFormat, VolumeAsset, VolumeCodec, VolumeRequest};
 use mobivis_data::{RaycastSettings, Volume};
 use mobivis_gpu::{Gpu, GpuError, OffscreenTarget};
 use mobivis_io::{RawParams, ReadOptions};
 use mobivis_render::frame::FrameStats;
+use mobivis_render::volume::SkipTexture;
 use mobivis_render::volume::VolumePath;
 use mobivis_render::volume::{SliceRenderer, SliceVolume};
-use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame};
+use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame_skipping};
 
 use crate::errors::bad;
 use crate::view::{Geometry, ViewArgs, parse_list, prepare};
@@ -120,6 +122,10 @@ pub(crate) struct RenderVolumeArgs {
     pub(crate) cpu: bool,
     #[command(flatten)]
     pub(crate) gpu: VolumeGpuArgs,
+    /// Sample every step: no empty-space skipping (composite and iso skip bricks the transfer function makes
+    /// transparent, or below the iso value; the image is the same).
+    #[arg(long)]
+    pub(crate) no_skip: bool,
 }
 
 /// How a volume goes on the GPU.
@@ -207,6 +213,9 @@ pub(crate) enum Renderer {
 pub(crate) struct GpuVolume {
     pub(crate) caster: VolumeRaycaster,
     kind: Kind,
+    /// The voxels the GPU holds, for the brick grid (built on first use).
+    grid_source: Volume,
+    grid: std::sync::OnceLock<BrickGrid>,
     /// The renderer and texture layout taken and why.
     pub(crate) choice: String,
 }
@@ -273,7 +282,18 @@ impl GpuVolume {
                 (Kind::Slices(SliceRenderer::new(gpu)?, stacks), c)
             }
         };
-        Ok(GpuVolume { caster, kind, choice })
+        // The brick grid describes what the GPU samples: the downsampled voxels where the upload reduced them.
+        let main = match &kind {
+            Kind::Ray(t) => t.as_ref(),
+            Kind::Slices(_, v) => v.main(),
+        };
+        let grid_source = if main.dims == vol.dims() {
+            vol.clone()
+        } else {
+            let f = [0, 1, 2].map(|i| vol.dims()[i].div_ceil(main.dims[i]));
+            vol.downsample(f)
+        };
+        Ok(GpuVolume { caster, kind, choice, grid_source, grid: std::sync::OnceLock::new() })
     }
 
     /// The texture holding the volume as loaded (for slice stacks, the z stack).
@@ -301,28 +321,60 @@ impl GpuVolume {
     pub(crate) fn frame(
         &self,
         gpu: &Gpu,
-        lut: &mobivis_gpu::wgpu::Texture,
+        inputs: &FrameInputs,
         s: &RaycastSettings,
         target: &OffscreenTarget,
     ) -> Result<FrameStats> {
         Ok(match &self.kind {
-            Kind::Ray(t) => render_volume_frame(gpu, &self.caster, t, lut, s, target)?,
+            Kind::Ray(t) => {
+                render_volume_frame_skipping(gpu, &self.caster, t, &inputs.lut, s, inputs.skip.as_ref(), target)?
+            }
             Kind::Slices(r, v) => r.render(gpu, v, s, target)?,
         })
     }
 
-    /// The transfer-function table of `s`.
-    pub(crate) fn lut(&self, gpu: &Gpu, s: &RaycastSettings) -> Result<mobivis_gpu::wgpu::Texture> {
-        Ok(self.caster.lut_texture(gpu, self.texture(), s)?)
+    /// The transfer-function table of `s` and, where `skip` is on and the
+    /// mode skips (composite, iso), the brick occupancy (timed: the
+    /// rebuild a transfer-function edit costs).
+    pub(crate) fn inputs(&self, gpu: &Gpu, s: &RaycastSettings, skip: bool) -> Result<FrameInputs> {
+        let tex = self.texture();
+        let lut = self.caster.lut_texture(gpu, tex, s)?;
+        let mut inputs = FrameInputs { lut, skip: None, grid: None, occupancy: None, occupancy_ms: None };
+        if skip && matches!(self.kind, Kind::Ray(_)) {
+            let grid = self.grid.get_or_init(|| {
+                // The grid of the texels the GPU samples (downsampled volumes included).
+                BrickGrid::build(&self.grid_source, BRICK)
+            });
+            let margin = (tex.range.1 - tex.range.0) / (1u64 << tex.encoding.bits.min(16)) as f32;
+            let t = std::time::Instant::now();
+            if let Some(occ) = grid.occupancy(s, tex.range, margin) {
+                inputs.occupancy_ms = Some(t.elapsed().as_secs_f64() * 1e3);
+                inputs.skip = Some(SkipTexture::new(gpu, grid, &occ)?);
+                inputs.occupancy = Some(occ);
+                inputs.grid = Some(grid.clone());
+            }
+        }
+        Ok(inputs)
     }
 
     /// Renders one frame and reads it back.
-    pub(crate) fn render(&self, gpu: &Gpu, s: &RaycastSettings) -> Result<(Vec<u8>, FrameStats)> {
-        let lut = self.lut(gpu, s)?;
+    pub(crate) fn render(&self, gpu: &Gpu, s: &RaycastSettings, skip: bool) -> Result<(Vec<u8>, FrameStats)> {
+        let inputs = self.inputs(gpu, s, skip)?;
         let target = OffscreenTarget::new(gpu, s.width, s.height, "volume frame")?;
-        let stats = self.frame(gpu, &lut, s, &target)?;
+        let stats = self.frame(gpu, &inputs, s, &target)?;
         Ok((target.read(gpu)?, stats))
     }
+}
+
+/// What a frame binds besides the volume: the transfer-function table and
+/// the brick occupancy of empty-space skipping.
+pub(crate) struct FrameInputs {
+    pub(crate) lut: mobivis_gpu::wgpu::Texture,
+    pub(crate) skip: Option<SkipTexture>,
+    pub(crate) grid: Option<BrickGrid>,
+    pub(crate) occupancy: Option<Vec<u8>>,
+    /// Milliseconds the occupancy took to rebuild from the grid.
+    pub(crate) occupancy_ms: Option<f64>,
 }
 
 /// Formats frame costs: `raycast 12.3 ms GPU (frame 15.0 ms wall), 3.1e7 samples`.
@@ -371,7 +423,7 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
         if gv.texture().dims != vol.dims() {
             p = prepare(&vol, gv.geometry(), &a.view)?;
         }
-        let (px, stats) = gv.render(&gpu, &p.settings)?;
+        let (px, stats) = gv.render(&gpu, &p.settings, !a.no_skip)?;
         println!("{}", format_stats(&stats));
         px
     };

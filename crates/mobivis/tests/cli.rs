@@ -1056,3 +1056,42 @@ fn mpr_axis_planes_are_the_voxels_and_bad_planes_exit_2() {
         assert_bad_input(&a, &bad);
     }
 }
+
+#[test]
+fn bench_volume_compares_skipping_on_the_ct() {
+    let Some(data) = data_dir() else { return };
+    if !has_gpu() {
+        return;
+    }
+    let dir = scratch("benchskip");
+    let json = dir.join("skip.json");
+    let ct = data.join("volumes/cranium_ct.nhdr");
+    let o = mobivis(&[
+        "bench",
+        "volume",
+        "--input",
+        ct.to_str().unwrap(),
+        "--preset",
+        "ct-bone",
+        "--compare-skip",
+        "--size",
+        "64x64",
+        "--frames",
+        "2",
+        "--warmup",
+        "1",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let runs = doc["runs"].as_array().unwrap();
+    let get = |n: &str| runs.iter().find(|r| r["name"] == n).unwrap_or_else(|| panic!("no {n} in {runs:?}"));
+    let (skip, noskip) = (get("mobivis/skip"), get("mobivis/noskip"));
+    let ratio = noskip["samples_per_frame"].as_f64().unwrap() / skip["samples_per_frame"].as_f64().unwrap();
+    assert!(ratio >= 3.0, "skipping saves {ratio:.2}× of the samples");
+    for r in [skip, noskip] {
+        assert!(r["psnr_vs_reference"].as_f64().is_some_and(|v| v >= 35.0), "{r}");
+    }
+    assert!(skip["occupancy_ms"].as_f64().is_some() && skip["skip"] == true && noskip["skip"] == false);
+}

@@ -102,6 +102,8 @@ pub(crate) struct Params {
     mosaic_page: [f32; 4],
     channels: [f32; 4],
     tc_scale: [f32; 4],
+    skip: [f32; 4],
+    brick: [f32; 4],
 }
 
 /// The fragment-shader ray caster: every mode of
@@ -115,6 +117,68 @@ pub struct VolumeRaycaster {
     mosaic: (wgpu::RenderPipeline, wgpu::BindGroupLayout),
     volume_sampler: wgpu::Sampler,
     lut_sampler: wgpu::Sampler,
+    /// A 1×1 occupancy for frames without skipping.
+    no_skip: wgpu::Texture,
+}
+
+/// The brick occupancy of a volume on the GPU, for empty-space skipping:
+/// an R8 texture of `bricks.x × (bricks.y · bricks.z)` texels, 255 where
+/// rays must sample a brick. Rebuilt with [`Self::update`] whenever the
+/// transfer function or the iso value changes.
+#[derive(Debug)]
+pub struct SkipTexture {
+    /// The texture.
+    pub texture: wgpu::Texture,
+    /// Bricks per axis.
+    pub bricks: [u32; 3],
+    /// Brick side in voxels.
+    pub brick: u32,
+}
+
+fn occupancy_texture(gpu: &Gpu, width: u32, height: u32) -> Result<wgpu::Texture, GpuError> {
+    gpu.scoped("brick occupancy", || {
+        gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("brick occupancy"),
+            size: wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::R8Unorm,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        })
+    })
+}
+
+impl SkipTexture {
+    /// The occupancy `occupancy` (one byte per brick, x fastest, as
+    /// [`mobivis_data::bricks::BrickGrid::occupancy`] gives it) of `grid`.
+    pub fn new(gpu: &Gpu, grid: &mobivis_data::bricks::BrickGrid, occupancy: &[u8]) -> Result<Self, GpuError> {
+        let [x, y, z] = grid.dims;
+        let max = gpu.device.limits().max_texture_dimension_2d;
+        if x > max || y * z > max {
+            return Err(GpuError::Unsupported(format!("a brick grid of {x}×{y}×{z} does not fit a {max}² texture")));
+        }
+        let t = SkipTexture { texture: occupancy_texture(gpu, x, y * z)?, bricks: grid.dims, brick: grid.brick };
+        t.update(gpu, occupancy)?;
+        Ok(t)
+    }
+
+    /// Uploads a new occupancy (after a transfer-function edit).
+    pub fn update(&self, gpu: &Gpu, occupancy: &[u8]) -> Result<(), GpuError> {
+        let [x, y, z] = self.bricks;
+        if occupancy.len() != (x * y * z) as usize {
+            return Err(GpuError::Unsupported(format!("{} occupancy bytes for {x}×{y}×{z} bricks", occupancy.len())));
+        }
+        let texels: Vec<u8> = occupancy.iter().map(|&o| if o != 0 { 255 } else { 0 }).collect();
+        gpu.queue.write_texture(
+            self.texture.as_image_copy(),
+            &texels,
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(x), rows_per_image: None },
+            wgpu::Extent3d { width: x, height: y * z, depth_or_array_layers: 1 },
+        );
+        Ok(())
+    }
 }
 
 /// The transfer-function table of `settings` over the value `range`
@@ -171,6 +235,7 @@ fn pipeline(gpu: &Gpu, mosaic: bool) -> (wgpu::RenderPipeline, wgpu::BindGroupLa
             sampler_entry(2),
             texture_entry(3, wgpu::TextureViewDimension::D2),
             sampler_entry(4),
+            texture_entry(5, wgpu::TextureViewDimension::D2),
         ],
     });
     let pl = gpu.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -192,6 +257,7 @@ impl VolumeRaycaster {
             mosaic: pipeline(gpu, true),
             volume_sampler: linear_sampler(gpu, "volume sampler"),
             lut_sampler: linear_sampler(gpu, "transfer-function sampler"),
+            no_skip: occupancy_texture(gpu, 1, 1).expect("a 1×1 texture"),
         })
     }
 
@@ -225,7 +291,28 @@ impl VolumeRaycaster {
         lut: &wgpu::Texture,
         settings: &RaycastSettings,
     ) -> Result<wgpu::BindGroup, GpuError> {
-        let params = params(vol, settings);
+        self.bind_skipping(gpu, vol, lut, settings, None)
+    }
+
+    /// [`Self::bind`] with empty-space skipping over `skip` (composite and
+    /// iso; the image is the same, with fewer samples).
+    pub fn bind_skipping(
+        &self,
+        gpu: &Gpu,
+        vol: &VolumeTexture,
+        lut: &wgpu::Texture,
+        settings: &RaycastSettings,
+        skip: Option<&SkipTexture>,
+    ) -> Result<wgpu::BindGroup, GpuError> {
+        let mut params = params(vol, settings);
+        if let Some(sk) = skip {
+            let [x, y, z] = sk.bricks;
+            params.skip = [x as f32, y as f32, z as f32, 1.0];
+            params.brick = [sk.brick as f32, 0.0, 0.0, 0.0];
+        }
+        let occ_view = skip
+            .map_or(&self.no_skip, |s| &s.texture)
+            .create_view(&wgpu::TextureViewDescriptor { label: Some("brick occupancy view"), ..Default::default() });
         let (_, layout) = self.for_volume(vol)?;
         let lut_view = lut
             .create_view(&wgpu::TextureViewDescriptor { label: Some("transfer-function view"), ..Default::default() });
@@ -245,6 +332,7 @@ impl VolumeRaycaster {
                     wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.volume_sampler) },
                     wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&lut_view) },
                     wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&self.lut_sampler) },
+                    wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&occ_view) },
                 ],
             })
         })
@@ -323,6 +411,8 @@ pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
         // A 3D texture's width and height padded to whole blocks: the
         // volume is the texture's first dims[0] × dims[1] texels.
         tc_scale: [d[0] as f32 / vol.size[0] as f32, d[1] as f32 / vol.size[1] as f32, 1.0, 0.0],
+        skip: [1.0, 1.0, 1.0, 0.0],
+        brick: [1.0, 0.0, 0.0, 0.0],
     }
 }
 
@@ -337,6 +427,6 @@ mod tests {
 
     #[test]
     fn params_are_std140_sized() {
-        assert_eq!(std::mem::size_of::<super::Params>(), 18 * 16);
+        assert_eq!(std::mem::size_of::<super::Params>(), 20 * 16);
     }
 }

@@ -24,12 +24,17 @@ struct Params {
     mosaic_page: vec4f,// mosaic: x page width, y page height, z slices, w slices per tile (1, or 4 in RGBA)
     channels: vec4f,   // weights of the texel's channels (R; or the mean of RGB for BC1 / ETC2)
     tc_scale: vec4f,   // 3D: xyz texture coordinates of the volume's far corner (padding to whole blocks)
+    skip: vec4f,       // empty-space skipping: xyz bricks per axis, w 1 = on
+    brick: vec4f,      // x brick side in voxels
 };
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(2) var volume_sampler: sampler;
 @group(0) @binding(3) var lut_tex: texture_2d<f32>;
 @group(0) @binding(4) var lut_sampler: sampler;
+// Brick occupancy (mobivis_data::bricks): texel (x, y + z · bricks.y) is 1
+// where rays must sample brick (x, y, z).
+@group(0) @binding(5) var occupancy: texture_2d<f32>;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4f {
@@ -80,6 +85,41 @@ fn window(v: f32) -> f32 {
     return clamp((v - p.window.x) * p.window.y, 0.0, 1.0);
 }
 
+// The brick holding `pos`: where the ray leaves it (x) and whether it is
+// empty (y = 1); the CPU twin is Ctx::empty_brick_exit.
+fn brick_at(origin: vec3f, dir: vec3f, pos: vec3f) -> vec2f {
+    let vd = vec3f(1.0) / p.texel.xyz;
+    let bs = p.brick.x;
+    let b = clamp(floor((pos * p.inv_extent.xyz + 0.5) * vd / bs), vec3f(0.0), p.skip.xyz - 1.0);
+    let occ = textureLoad(occupancy, vec2i(i32(b.x), i32(b.y + b.z * p.skip.y)), 0).r;
+    let ext = p.half_extent.xyz * 2.0;
+    let lo = (b * bs / vd - 0.5) * ext;
+    let hi = (min((b + 1.0) * bs, vd) / vd - 0.5) * ext;
+    let d = safe_dir(dir);
+    let t = (select(lo, hi, d > vec3f(0.0)) - origin) / d;
+    return vec2f(min(min(t.x, t.y), t.z), select(0.0, 1.0, occ < 0.5));
+}
+
+// Empty-space skipping along one ray: the occupancy is read once per brick
+// (when a sample passes `recheck`, the exit of the last occupied brick).
+struct Skipper {
+    recheck: f32,
+};
+
+// The next sample index for sample k at t (`pos`): k itself when it must be
+// taken, else the first index past the empty brick holding it.
+fn next_sample(sk: ptr<function, Skipper>, k: u32, t: f32, origin: vec3f, dir: vec3f, pos: vec3f, t0: f32, j: f32) -> u32 {
+    if (p.skip.w < 0.5 || t < (*sk).recheck) {
+        return k;
+    }
+    let b = brick_at(origin, dir, pos);
+    if (b.y < 0.5) {
+        (*sk).recheck = b.x;
+        return k;
+    }
+    return max(u32(max(ceil((b.x - t0) / p.forward.w - j), 0.0)), k + 1u);
+}
+
 fn safe_dir(d: vec3f) -> vec3f {
     var r = d;
     for (var i = 0; i < 3; i++) {
@@ -127,8 +167,16 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     if (mode == 0u) {
         var c = vec3f(0.0);
         var a = 0.0;
-        for (var k = 0u; k < n; k++) {
-            let pos = origin + dir * (t0 + (f32(k) + j) * step);
+        var sk = Skipper(-1.0);
+        for (var k = 0u; k < n;) {
+            let t = t0 + (f32(k) + j) * step;
+            let pos = origin + dir * t;
+            let kn = next_sample(&sk, k, t, origin, dir, pos, t0, j);
+            if (kn != k) {
+                k = kn;
+                continue;
+            }
+            k++;
             let e = lut_at(value_at(pos));
             if (e.a > 0.0) {
                 var rgb = e.rgb;
@@ -145,8 +193,14 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         return vec4f(min(c, vec3f(1.0)), 1.0);
     }
     if (mode == 4u) {
-        for (var k = 0u; k < n; k++) {
+        var sk = Skipper(-1.0);
+        for (var k = 0u; k < n;) {
             let t = t0 + (f32(k) + j) * step;
+            let kn = next_sample(&sk, k, t, origin, dir, origin + dir * t, t0, j);
+            if (kn != k) {
+                k = kn;
+                continue;
+            }
             if (value_at(origin + dir * t) >= p.window.z) {
                 var b = t;
                 if (k > 0u) {
@@ -163,6 +217,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 let rgb = shade(p.iso_color.rgb, origin + dir * b, dir);
                 return vec4f(min(rgb, vec3f(1.0)), 1.0);
             }
+            k++;
         }
         return black;
     }

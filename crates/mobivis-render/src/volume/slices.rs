@@ -146,7 +146,7 @@ fn pipelines(gpu: &Gpu, mosaic: bool) -> Pipelines {
             entry(2, frag, sampler),
             entry(3, frag, tex(wgpu::TextureViewDimension::D2)),
             entry(4, frag, sampler),
-            entry(5, both, uniform),
+            entry(6, both, uniform),
         ],
     });
     let pl = gpu.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -320,7 +320,7 @@ impl SliceRenderer {
                     wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.volume_sampler) },
                     wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&lut_view) },
                     wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&self.lut_sampler) },
-                    wgpu::BindGroupEntry { binding: 5, resource: slice.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 6, resource: slice.as_entire_binding() },
                 ],
             })
         })?;

@@ -11,7 +11,7 @@ struct SliceParams {
     mpr_up: vec4f,     // MPR: xyz one pixel up (mm), w height
 };
 
-@group(0) @binding(5) var<uniform> sp: SliceParams;
+@group(0) @binding(6) var<uniform> sp: SliceParams;
 
 struct SliceOut {
     @builtin(position) clip: vec4f,
