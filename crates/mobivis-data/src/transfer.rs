@@ -140,6 +140,88 @@ impl TransferFunction {
         Ok(())
     }
 
+    /// Adds an opacity point at `x` (the function's units) with opacity `a`,
+    /// keeping the points sorted; a point already at `x` takes the new
+    /// opacity. Returns the point's index.
+    pub fn add_opacity_point(&mut self, x: f32, a: f32) -> Result<usize, TfError> {
+        self.check_point(x, &[a])?;
+        Ok(insert_sorted(&mut self.opacity, [x, a]))
+    }
+
+    /// Moves opacity point `i` to `x` with opacity `a` (it may pass its
+    /// neighbours: the points stay sorted); returns its new index.
+    pub fn move_opacity_point(&mut self, i: usize, x: f32, a: f32) -> Result<usize, TfError> {
+        self.check_point(x, &[a])?;
+        self.check_index(i, self.opacity.len(), "opacity")?;
+        self.opacity.remove(i);
+        Ok(insert_sorted(&mut self.opacity, [x, a]))
+    }
+
+    /// Removes opacity point `i` (the last point cannot go).
+    pub fn remove_opacity_point(&mut self, i: usize) -> Result<(), TfError> {
+        self.check_index(i, self.opacity.len(), "opacity")?;
+        if self.opacity.len() == 1 {
+            return Err(TfError::Empty(self.name.clone()));
+        }
+        self.opacity.remove(i);
+        Ok(())
+    }
+
+    /// Adds a colour point at `x` with colour `rgb` (sorted; replaces a
+    /// point at the same `x`); returns its index.
+    pub fn add_color_point(&mut self, x: f32, rgb: [f32; 3]) -> Result<usize, TfError> {
+        self.check_point(x, &rgb)?;
+        Ok(insert_sorted(&mut self.color, [x, rgb[0], rgb[1], rgb[2]]))
+    }
+
+    /// Moves colour point `i` to `x` with colour `rgb`; returns its new index.
+    pub fn move_color_point(&mut self, i: usize, x: f32, rgb: [f32; 3]) -> Result<usize, TfError> {
+        self.check_point(x, &rgb)?;
+        self.check_index(i, self.color.len(), "colour")?;
+        self.color.remove(i);
+        Ok(insert_sorted(&mut self.color, [x, rgb[0], rgb[1], rgb[2]]))
+    }
+
+    /// Removes colour point `i` (the last point cannot go).
+    pub fn remove_color_point(&mut self, i: usize) -> Result<(), TfError> {
+        self.check_index(i, self.color.len(), "colour")?;
+        if self.color.len() == 1 {
+            return Err(TfError::Empty(self.name.clone()));
+        }
+        self.color.remove(i);
+        Ok(())
+    }
+
+    /// The JSON text [`Self::from_json`] reads back to the same function
+    /// (a transfer-function file users save and load).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a transfer function serializes")
+    }
+
+    fn check_point(&self, x: f32, values: &[f32]) -> Result<(), TfError> {
+        if !x.is_finite() || values.iter().any(|v| !(0.0..=1.0).contains(v)) {
+            return Err(TfError::BadValue {
+                name: self.name.clone(),
+                what: format!("point at {x} with {values:?}: x must be finite and values in 0..1"),
+            });
+        }
+        let max = if values.len() == 1 { self.opacity.len() } else { self.color.len() };
+        if max >= 4096 {
+            return Err(TfError::BadValue { name: self.name.clone(), what: "more than 4096 control points".into() });
+        }
+        Ok(())
+    }
+
+    fn check_index(&self, i: usize, len: usize, what: &str) -> Result<(), TfError> {
+        if i >= len {
+            return Err(TfError::BadValue {
+                name: self.name.clone(),
+                what: format!("no {what} point {i} (there are {len})"),
+            });
+        }
+        Ok(())
+    }
+
     /// A greyscale ramp over a window of values: colour and opacity rise
     /// linearly from `lo` to `hi` (window/level as a transfer function).
     pub fn window_ramp(lo: f32, hi: f32) -> Self {
@@ -190,6 +272,18 @@ impl TransferFunction {
     }
 }
 
+/// Inserts `p` into points sorted by their first value (replacing a point
+/// at the same position); returns its index.
+fn insert_sorted<const N: usize>(points: &mut Vec<[f32; N]>, p: [f32; N]) -> usize {
+    if let Some(i) = points.iter().position(|q| q[0] == p[0]) {
+        points[i] = p;
+        return i;
+    }
+    let i = points.partition_point(|q| q[0] < p[0]);
+    points.insert(i, p);
+    i
+}
+
 /// Opacity of a slab `step` voxels thick, given the opacity `a` of a slab one
 /// voxel thick: `1 − (1 − a)^step`.
 pub fn correct_opacity(a: f32, step: f32) -> f32 {
@@ -230,6 +324,54 @@ fn piecewise<const N: usize>(pts: &[(f32, [f32; N])], x: f32) -> [f32; N] {
         }
     }
     last.1
+}
+
+#[cfg(test)]
+mod edit_tests {
+    use super::*;
+
+    #[test]
+    fn points_are_added_moved_and_removed_in_order() {
+        let mut tf = TransferFunction::window_ramp(0.0, 100.0);
+        assert_eq!(tf.add_opacity_point(50.0, 0.2).unwrap(), 1);
+        // Between 50 (0.2) and 100 (1): the function interpolates the new point.
+        let at = |tf: &TransferFunction, v: f32| tf.eval(v, (0.0, 100.0))[3];
+        assert!((at(&tf, 75.0) - 0.6).abs() < 1e-6, "{}", at(&tf, 75.0));
+        // Moving it past the last point keeps the points sorted.
+        assert_eq!(tf.move_opacity_point(1, 120.0, 0.5).unwrap(), 2);
+        assert!(tf.opacity.windows(2).all(|w| w[0][0] < w[1][0]), "{:?}", tf.opacity);
+        // A point at an existing position replaces it.
+        assert_eq!(tf.add_opacity_point(0.0, 0.3).unwrap(), 0);
+        assert_eq!(tf.opacity.len(), 3);
+        assert!((at(&tf, 0.0) - 0.3).abs() < 1e-6);
+        tf.remove_opacity_point(2).unwrap();
+        assert_eq!(tf.opacity, vec![[0.0, 0.3], [100.0, 1.0]]);
+        assert_eq!(tf.add_color_point(50.0, [1.0, 0.0, 0.0]).unwrap(), 1);
+        assert_eq!(tf.eval(50.0, (0.0, 100.0))[..3], [1.0, 0.0, 0.0]);
+        tf.move_color_point(1, -10.0, [0.0, 1.0, 0.0]).unwrap();
+        assert_eq!(tf.color[0], [-10.0, 0.0, 1.0, 0.0]);
+        tf.remove_color_point(0).unwrap();
+        // Bad edits are errors, and leave the function as it was.
+        let before = tf.clone();
+        assert!(tf.add_opacity_point(f32::NAN, 0.5).is_err());
+        assert!(tf.add_opacity_point(1.0, 1.5).is_err());
+        assert!(tf.move_opacity_point(9, 1.0, 0.5).is_err());
+        assert!(tf.add_color_point(1.0, [0.0, 2.0, 0.0]).is_err());
+        tf.remove_opacity_point(0).unwrap();
+        assert!(tf.remove_opacity_point(0).is_err(), "the last opacity point stays");
+        tf.opacity = before.opacity.clone();
+        assert_eq!(tf, before);
+    }
+
+    #[test]
+    fn files_round_trip() {
+        for name in PRESET_NAMES {
+            let mut tf = TransferFunction::preset(name).unwrap();
+            tf.add_opacity_point(0.123_456_7, 0.25).unwrap();
+            let back = TransferFunction::from_json(&tf.to_json()).unwrap();
+            assert_eq!(back, tf, "{name}");
+        }
+    }
 }
 
 #[cfg(test)]
