@@ -231,7 +231,7 @@ fn measure(
     let mut p = prepare(vol, geom, &a.view)?;
     let base = orbit(&a.view)?;
     let aspect = p.settings.width as f32 / p.settings.height as f32;
-    let inputs = gv.inputs(gpu, &p.settings, skip)?;
+    let inputs = gv.inputs(gpu, vol, &p.settings, skip)?;
     let target = mobivis_gpu::OffscreenTarget::new(gpu, p.settings.width, p.settings.height, "bench frame")?;
     let mut wall = Vec::new();
     let mut gpu_ms = Vec::new();
@@ -251,10 +251,7 @@ fn measure(
             let got = target.read(gpu)?;
             if a.compare_skip {
                 // The samples the rays take at this frame, by the CPU twin.
-                let sk = match (&inputs.grid, &inputs.occupancy) {
-                    (Some(grid), Some(occupancy)) => Some(Skip { grid, occupancy }),
-                    _ => None,
-                };
+                let sk = inputs.occupancy.as_deref().map(|occupancy| Skip { grid: gv.grid(vol), occupancy });
                 let range = gv.texture().range;
                 first_samples = Some(mobivis_bake::raycast::render_skipping(vol, &p.settings, range, sk).1);
             }

@@ -54,7 +54,7 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
                 ..Default::default()
             };
             let p = prepare(&d.volume, gv.geometry(), &args)?;
-            let (px, stats) = gv.render(&gpu, &p.settings, true)?;
+            let (px, stats) = gv.render(&gpu, &d.volume, &p.settings, true)?;
             let file = out.join(format!("{}-{}.png", d.name, mode.name()));
             mobivis_io::write_png(&file, p.settings.width, p.settings.height, &px)?;
             let gpu_ms = stats.gpu_ms().map(|m| format!("{m:.1}")).unwrap_or_else(|| "–".into());

@@ -8,11 +8,10 @@ use glam::Vec3;
 use mobivis_data::ViewAxis;
 use mobivis_data::slices::MprPlane;
 use mobivis_gpu::{Gpu, OffscreenTarget};
-use mobivis_render::VolumeTexture;
 use mobivis_render::volume::SliceRenderer;
 
 use crate::errors::bad;
-use crate::render::{InputArgs, codecs, describe, format_stats, load_input, parse_path};
+use crate::render::{GpuVolume, InputArgs, Renderer, describe, format_stats, load_input, parse_path};
 use crate::view::parse_list;
 
 /// Options of `mobivis render mpr`.
@@ -66,7 +65,7 @@ pub(crate) fn run(a: &RenderMprArgs) -> Result<()> {
         return Err(bad(format!("{}: the output must be a .png file", a.output.display())));
     }
     let (path, renderer) = parse_path(&a.path)?;
-    if renderer != crate::render::Renderer::Raycast {
+    if renderer != Renderer::Raycast {
         return Err(bad("--path: an MPR samples one texture: auto, 3d or mosaic"));
     }
     let (vol, asset) = load_input(&a.input)?;
@@ -147,13 +146,9 @@ pub(crate) fn run(a: &RenderMprArgs) -> Result<()> {
         let gpu = Gpu::from_env()?;
         let c = gpu.capabilities();
         println!("gpu: {} ({}, tier {})", c.adapter, c.backend, c.tier);
-        let tex = match asset.as_ref().map(|x| VolumeTexture::from_asset(&gpu, x)) {
-            Some(Ok(t)) => t,
-            _ => {
-                let req = mobivis_data::gpu_volume::VolumeRequest { path, ..Default::default() };
-                VolumeTexture::upload_with(&gpu, &vol, &req, &codecs)?
-            }
-        };
+        let req = mobivis_data::gpu_volume::VolumeRequest { path, ..Default::default() };
+        let gv = GpuVolume::new(&gpu, &vol, &req, Renderer::Raycast, asset.as_ref())?;
+        let tex = gv.texture();
         println!("path: {}", tex.choice);
         for n in &tex.notes {
             println!("note: {n}");
@@ -165,7 +160,7 @@ pub(crate) fn run(a: &RenderMprArgs) -> Result<()> {
         }
         let r = SliceRenderer::new(&gpu)?;
         let target = OffscreenTarget::new(&gpu, plane.width, plane.height, "MPR frame")?;
-        let stats = r.mpr(&gpu, &tex, &plane, window, &target)?;
+        let stats = r.mpr(&gpu, tex, &plane, window, &target)?;
         println!("{}", format_stats(&stats));
         target.read(&gpu)?
     };

@@ -213,8 +213,7 @@ pub(crate) enum Renderer {
 pub(crate) struct GpuVolume {
     pub(crate) caster: VolumeRaycaster,
     kind: Kind,
-    /// The voxels the GPU holds, for the brick grid (built on first use).
-    grid_source: Volume,
+    /// The brick grid of empty-space skipping (built on first use).
     grid: std::sync::OnceLock<BrickGrid>,
     /// The renderer and texture layout taken and why.
     pub(crate) choice: String,
@@ -282,18 +281,7 @@ impl GpuVolume {
                 (Kind::Slices(SliceRenderer::new(gpu)?, stacks), c)
             }
         };
-        // The brick grid describes what the GPU samples: the downsampled voxels where the upload reduced them.
-        let main = match &kind {
-            Kind::Ray(t) => t.as_ref(),
-            Kind::Slices(_, v) => v.main(),
-        };
-        let grid_source = if main.dims == vol.dims() {
-            vol.clone()
-        } else {
-            let f = [0, 1, 2].map(|i| vol.dims()[i].div_ceil(main.dims[i]));
-            vol.downsample(f)
-        };
-        Ok(GpuVolume { caster, kind, choice, grid_source, grid: std::sync::OnceLock::new() })
+        Ok(GpuVolume { caster, kind, choice, grid: std::sync::OnceLock::new() })
     }
 
     /// The texture holding the volume as loaded (for slice stacks, the z stack).
@@ -336,30 +324,45 @@ impl GpuVolume {
     /// The transfer-function table of `s` and, where `skip` is on and the
     /// mode skips (composite, iso), the brick occupancy (timed: the
     /// rebuild a transfer-function edit costs).
-    pub(crate) fn inputs(&self, gpu: &Gpu, s: &RaycastSettings, skip: bool) -> Result<FrameInputs> {
+    pub(crate) fn inputs(&self, gpu: &Gpu, vol: &Volume, s: &RaycastSettings, skip: bool) -> Result<FrameInputs> {
         let tex = self.texture();
         let lut = self.caster.lut_texture(gpu, tex, s)?;
-        let mut inputs = FrameInputs { lut, skip: None, grid: None, occupancy: None, occupancy_ms: None };
+        let mut inputs = FrameInputs { lut, skip: None, occupancy: None, occupancy_ms: None };
         if skip && matches!(self.kind, Kind::Ray(_)) {
-            let grid = self.grid.get_or_init(|| {
-                // The grid of the texels the GPU samples (downsampled volumes included).
-                BrickGrid::build(&self.grid_source, BRICK)
-            });
+            let grid = self.grid(vol);
             let margin = (tex.range.1 - tex.range.0) / (1u64 << tex.encoding.bits.min(16)) as f32;
             let t = std::time::Instant::now();
             if let Some(occ) = grid.occupancy(s, tex.range, margin) {
                 inputs.occupancy_ms = Some(t.elapsed().as_secs_f64() * 1e3);
                 inputs.skip = Some(SkipTexture::new(gpu, grid, &occ)?);
                 inputs.occupancy = Some(occ);
-                inputs.grid = Some(grid.clone());
             }
         }
         Ok(inputs)
     }
 
-    /// Renders one frame and reads it back.
-    pub(crate) fn render(&self, gpu: &Gpu, s: &RaycastSettings, skip: bool) -> Result<(Vec<u8>, FrameStats)> {
-        let inputs = self.inputs(gpu, s, skip)?;
+    /// The brick grid of `vol` (the volume this was made from) as the GPU
+    /// holds it — of the downsampled voxels where the upload reduced them.
+    pub(crate) fn grid(&self, vol: &Volume) -> &BrickGrid {
+        self.grid.get_or_init(|| {
+            let dims = self.texture().dims;
+            if dims == vol.dims() {
+                BrickGrid::build(vol, BRICK)
+            } else {
+                BrickGrid::build(&vol.downsample([0, 1, 2].map(|i| vol.dims()[i].div_ceil(dims[i]))), BRICK)
+            }
+        })
+    }
+
+    /// Renders one frame of `vol` (the volume this was made from) and reads it back.
+    pub(crate) fn render(
+        &self,
+        gpu: &Gpu,
+        vol: &Volume,
+        s: &RaycastSettings,
+        skip: bool,
+    ) -> Result<(Vec<u8>, FrameStats)> {
+        let inputs = self.inputs(gpu, vol, s, skip)?;
         let target = OffscreenTarget::new(gpu, s.width, s.height, "volume frame")?;
         let stats = self.frame(gpu, &inputs, s, &target)?;
         Ok((target.read(gpu)?, stats))
@@ -371,7 +374,6 @@ impl GpuVolume {
 pub(crate) struct FrameInputs {
     pub(crate) lut: mobivis_gpu::wgpu::Texture,
     pub(crate) skip: Option<SkipTexture>,
-    pub(crate) grid: Option<BrickGrid>,
     pub(crate) occupancy: Option<Vec<u8>>,
     /// Milliseconds the occupancy took to rebuild from the grid.
     pub(crate) occupancy_ms: Option<f64>,
@@ -423,7 +425,7 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
         if gv.texture().dims != vol.dims() {
             p = prepare(&vol, gv.geometry(), &a.view)?;
         }
-        let (px, stats) = gv.render(&gpu, &p.settings, !a.no_skip)?;
+        let (px, stats) = gv.render(&gpu, &vol, &p.settings, !a.no_skip)?;
         println!("{}", format_stats(&stats));
         px
     };
