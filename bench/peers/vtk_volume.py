@@ -45,7 +45,7 @@ import numpy as np  # noqa: E402
 from vtkmodules.vtkCommonCore import VTK_SHORT, vtkVersion  # noqa: E402
 from vtkmodules.vtkCommonDataModel import vtkImageData, vtkPiecewiseFunction  # noqa: E402
 from vtkmodules.util import numpy_support  # noqa: E402
-from vtkmodules.vtkIOImage import vtkPNGWriter  # noqa: E402
+from vtkmodules.vtkIOImage import vtkPNGReader, vtkPNGWriter  # noqa: E402
 from vtkmodules.vtkRenderingCore import (  # noqa: E402
     vtkColorTransferFunction,
     vtkRenderer,
@@ -123,6 +123,37 @@ def synthetic(n):
     v[r < 0.38] = 40
     v[np.sqrt((x - 0.12) ** 2 + y * y + z * z) < 0.08] = 1500
     return v, (1.0, 1.0, 1.0)
+
+
+def wavelet(n):
+    """VTK's own wavelet (vtkRTAnalyticSource, default parameters) over the
+    extent -(n/2 - 1) .. n/2 per axis, as TestGPURayCastMapperBenchmark makes it
+    (256: -127 .. 128), as a float32 (z, y, x) array with unit spacing."""
+    from vtkmodules.vtkImagingCore import vtkRTAnalyticSource
+
+    src = vtkRTAnalyticSource()
+    lo = -(n // 2 - 1)
+    src.SetWholeExtent(lo, lo + n - 1, lo, lo + n - 1, lo, lo + n - 1)
+    src.SetCenter(0.0, 0.0, 0.0)
+    src.Update()
+    arr = numpy_support.vtk_to_numpy(src.GetOutput().GetPointData().GetScalars())
+    return arr.astype(np.float32).reshape(n, n, n), (1.0, 1.0, 1.0)
+
+
+def read_png_rgb(path):
+    """An RGB(A) PNG as a (rows, cols, 3) uint8 array, bottom row first (VTK's order)."""
+    r = vtkPNGReader()
+    r.SetFileName(path)
+    r.Update()
+    img = r.GetOutput()
+    w, h, _ = img.GetDimensions()
+    a = numpy_support.vtk_to_numpy(img.GetPointData().GetScalars()).reshape(h, w, -1)
+    return a[:, :, :3]
+
+
+def psnr(a, b):
+    mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
+    return 99.0 if mse == 0.0 else 10.0 * math.log10(255.0 * 255.0 / mse)
 
 
 def to_image_data(arr, spacing, cell_data=False):
@@ -226,6 +257,8 @@ def main():
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--input", help="NRRD volume (.nhdr + raw/gzip data file, or attached .nrrd)")
     src.add_argument("--synthetic", type=int, metavar="N", help="N^3 synthetic int16 test volume")
+    src.add_argument("--wavelet", type=int, metavar="N",
+                     help="VTK's N^3 wavelet (vtkRTAnalyticSource), as its GPU ray-cast benchmark uses (256)")
     ap.add_argument("--size", default="512x512", help="WxH image size")
     ap.add_argument("--frames", type=int, default=50, help="timed frames (at least 1)")
     ap.add_argument("--warmup", type=int, default=5)
@@ -234,6 +267,8 @@ def main():
     ap.add_argument("--mode", choices=("composite", "mip"), default="composite")
     ap.add_argument("--json", required=True, help="output JSON path")
     ap.add_argument("--png", help="write the first timed frame here")
+    ap.add_argument("--reference", help="PNG of the first timed frame to score against (psnr_vs_reference), "
+                    "e.g. mobivis' CPU reference from `mobivis bench volume --save-reference`")
     ap.add_argument("--cell-data", action="store_true",
                     help="voxels as cell scalars: the box is dims x spacing like mobivis' (default: point scalars)")
     args = ap.parse_args()
@@ -244,6 +279,9 @@ def main():
     if args.input:
         arr, spacing = read_nrrd(args.input)
         input_name = args.input
+    elif args.wavelet:
+        arr, spacing = wavelet(args.wavelet)
+        input_name = f"vtk-wavelet-{args.wavelet}"
     else:
         arr, spacing = synthetic(args.synthetic)
         input_name = f"synthetic:{args.synthetic}"
@@ -298,6 +336,7 @@ def main():
     bounds = img.GetBounds()
 
     times, samples = [], []
+    psnr_ref = None
     for k in range(args.frames):
         renderer.ResetCameraClippingRange()
         t0 = time.perf_counter()
@@ -305,18 +344,26 @@ def main():
         rw.WaitForCompletion()
         times.append((time.perf_counter() - t0) * 1000.0)
         samples.append(samples_per_frame(cam, bounds, width, height, step))
-        if k == 0 and args.png:
-            os.makedirs(os.path.dirname(os.path.abspath(args.png)), exist_ok=True)
+        if k == 0 and (args.png or args.reference):
             w2i = vtkWindowToImageFilter()
             w2i.SetInput(rw)
             w2i.SetInputBufferTypeToRGB()
             w2i.ReadFrontBufferOff()
             w2i.ShouldRerenderOff()
             w2i.Update()
-            writer = vtkPNGWriter()
-            writer.SetFileName(args.png)
-            writer.SetInputConnection(w2i.GetOutputPort())
-            writer.Write()
+            if args.reference:
+                got = numpy_support.vtk_to_numpy(w2i.GetOutput().GetPointData().GetScalars())
+                got = got.reshape(height, width, -1)[:, :, :3]
+                want = read_png_rgb(args.reference)
+                if want.shape != got.shape:
+                    sys.exit(f"{args.reference}: {want.shape[1]}x{want.shape[0]}, the frame is {width}x{height}")
+                psnr_ref = psnr(got, want)
+            if args.png:
+                os.makedirs(os.path.dirname(os.path.abspath(args.png)), exist_ok=True)
+                writer = vtkPNGWriter()
+                writer.SetFileName(args.png)
+                writer.SetInputConnection(w2i.GetOutputPort())
+                writer.Write()
         cam.Azimuth(1.0)
     if renderer_name == "unknown":
         renderer_name = gl_renderer(rw)
@@ -332,6 +379,8 @@ def main():
         "input": input_name,
         "mode": args.mode,
         "step_mm": step,
+        "psnr_vs_reference": None if psnr_ref is None else round(psnr_ref, 2),
+        "samples_note": "upper bound: per ray floor(length in the box / step + 0.5), early termination ignored",
         "vtk_version": vtkVersion.GetVTKVersion(),
     }
     out = {"bench": "volume", "adapter": {"name": renderer_name, "backend": "gl", "tier": "full"}, "runs": [run]}
@@ -343,6 +392,7 @@ def main():
         f"vtk {run['vtk_version']} on {renderer_name} ({rw.GetClassName()}): {width}x{height} {args.mode}, "
         f"step {step:g} mm, {args.frames} frames: p50 {run['ms_p50']:.1f} ms, p95 {run['ms_p95']:.1f} ms, "
         f"{run['samples_per_frame']:.4g} samples/frame"
+        + ("" if psnr_ref is None else f", {psnr_ref:.1f} dB vs {args.reference}")
     )
 
 

@@ -3,7 +3,9 @@
 
 use glam::Vec3;
 use mobivis_data::bricks::BrickGrid;
-use mobivis_data::raycast::{LUT_SIZE, gradient_epsilon, intersect_box, jitter, sample_count};
+use mobivis_data::raycast::{
+    Backdrop, LUT_SIZE, gradient_epsilon, intersect_box, sample_count, sample_offset, samples_in,
+};
 use mobivis_data::transfer::lut_lookup;
 use mobivis_data::{RaycastSettings, RenderMode, Volume};
 use rayon::prelude::*;
@@ -41,6 +43,7 @@ struct Ctx<'a> {
     lut_inv: f32,
     grad_eps: f32,
     skip: Option<Skip<'a>>,
+    backdrop: Option<&'a Backdrop>,
 }
 
 /// Empty-space skipping for [`render_skipping`]: a brick grid and the
@@ -116,16 +119,28 @@ impl Ctx<'_> {
     fn pixel(&self, px: u32, py: u32) -> ([f32; 3], u64) {
         let s = self.s;
         let (o, dir) = s.camera.ray(px as f32, py as f32, s.width, s.height);
+        // Opaque geometry: its colour behind the volume, its depth ends the ray.
+        let (bg, t_geom) = match self.backdrop {
+            Some(b) => {
+                let i = b.texel(px, py, s.width, s.height);
+                let c = b.color[i];
+                let bg = Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32) / 255.0;
+                (bg, b.ray_t(i, dir, s.camera.ray_params(s.width, s.height).forward))
+            }
+            None => (Vec3::ZERO, f32::INFINITY),
+        };
         let (tn, tf) = intersect_box(o, dir, self.extent * 0.5);
         let t0 = tn.max(0.0);
         if tf <= t0 {
-            return ([0.0; 3], 0);
+            return (bg.to_array(), 0);
         }
         let n = sample_count(t0, tf, s.step);
         if n == 0 {
-            return ([0.0; 3], 0);
+            return (bg.to_array(), 0);
         }
-        let j = if s.jitter { jitter(px, py) } else { 0.5 };
+        let j = sample_offset(s, px, py);
+        let (a, b) = s.clip.interval(o, dir, t0, tf.min(t_geom));
+        let (k0, k1) = samples_in(t0, s.step, j, n, a, b);
         let at = |k: f32| o + dir * (t0 + (k + j) * s.step);
         // The next sample index: k + 1, or past the empty brick holding sample k.
         let next = |k: u32, p: Vec3| -> Option<u32> {
@@ -137,8 +152,8 @@ impl Ctx<'_> {
             RenderMode::Composite => {
                 let mut c = Vec3::ZERO;
                 let mut a = 0.0f32;
-                let mut k = 0;
-                while k < n {
+                let mut k = k0;
+                while k < k1 {
                     let p = at(k as f32);
                     if let Some(kn) = next(k, p) {
                         k = kn;
@@ -160,15 +175,18 @@ impl Ctx<'_> {
                         }
                     }
                 }
-                (c.min(Vec3::ONE).to_array(), taken)
+                ((c + (1.0 - a) * bg).min(Vec3::ONE).to_array(), taken)
             }
             RenderMode::Mip | RenderMode::MinIp | RenderMode::Average => {
+                if k1 <= k0 {
+                    return (bg.to_array(), 0);
+                }
                 let mut acc = match s.mode {
                     RenderMode::Mip => f32::NEG_INFINITY,
                     RenderMode::MinIp => f32::INFINITY,
                     _ => 0.0,
                 };
-                for k in 0..n {
+                for k in k0..k1 {
                     let v = self.value(at(k as f32));
                     acc = match s.mode {
                         RenderMode::Mip => acc.max(v),
@@ -177,13 +195,13 @@ impl Ctx<'_> {
                     };
                 }
                 if s.mode == RenderMode::Average {
-                    acc /= n as f32;
+                    acc /= (k1 - k0) as f32;
                 }
-                ([self.window(acc); 3], n as u64)
+                ([self.window(acc); 3], (k1 - k0) as u64)
             }
             RenderMode::Iso => {
-                let mut k = 0;
-                while k < n {
+                let mut k = k0;
+                while k < k1 {
                     let t = t0 + (k as f32 + j) * s.step;
                     if let Some(kn) = next(k, o + dir * t) {
                         k = kn;
@@ -192,7 +210,7 @@ impl Ctx<'_> {
                     taken += 1;
                     if self.value(o + dir * t) >= s.iso {
                         let mut b = t;
-                        if k > 0 {
+                        if k > k0 {
                             let mut a = t - s.step;
                             for _ in 0..8 {
                                 let m = 0.5 * (a + b);
@@ -208,7 +226,7 @@ impl Ctx<'_> {
                     }
                     k += 1;
                 }
-                ([0.0; 3], taken)
+                (bg.to_array(), taken)
             }
         }
     }
@@ -234,6 +252,18 @@ pub fn render_skipping(
     range: (f32, f32),
     skip: Option<Skip<'_>>,
 ) -> (Vec<u8>, u64) {
+    render_with(vol, settings, range, skip, None)
+}
+
+/// [`render_skipping`] composited with opaque geometry where `backdrop` is
+/// given: rays stop at its depth and the volume goes over its colour.
+pub fn render_with(
+    vol: &Volume,
+    settings: &RaycastSettings,
+    range: (f32, f32),
+    skip: Option<Skip<'_>>,
+    backdrop: Option<&Backdrop>,
+) -> (Vec<u8>, u64) {
     let span = (range.1 - range.0).max(1e-20);
     let d = vol.dims();
     let ctx = Ctx {
@@ -246,6 +276,7 @@ pub fn render_skipping(
         lut_inv: 1.0 / span,
         grad_eps: gradient_epsilon(range, vol.spacing().min_element()),
         skip,
+        backdrop,
     };
     debug_assert_eq!(ctx.lut.len(), LUT_SIZE);
     let (w, h) = (settings.width, settings.height);
@@ -312,6 +343,8 @@ mod tests {
             iso_color: [1.0; 3],
             tf: TransferFunction::window_ramp(vol.range().0, vol.range().1),
             lighting: Lighting::default(),
+            clip: Default::default(),
+            sampling: Default::default(),
         }
     }
 

@@ -519,8 +519,10 @@ pub struct VolumePlan {
 fn full_format(ty: VoxelType, caps: &VolumeCaps) -> TexelFormat {
     match ty {
         VoxelType::U8 => TexelFormat::R8Unorm,
-        VoxelType::I16 | VoxelType::U16 if caps.r16unorm => TexelFormat::R16Unorm,
         VoxelType::F32 if caps.r32float => TexelFormat::R32Float,
+        // 16 bits over the value range: more than R16Float's 11, and a
+        // format software rasterizers filter without conversion.
+        VoxelType::I16 | VoxelType::U16 | VoxelType::F32 if caps.r16unorm => TexelFormat::R16Unorm,
         _ => TexelFormat::R16Float,
     }
 }
@@ -782,7 +784,11 @@ fn plan_on(
         let s = texture_size(&VolumeLayout::Texture3d, dims, full);
         full.bytes(s[0], s[1], s[2])
     };
-    if format == TexelFormat::R16Float && ty.significant_bits() > 11 {
+    if format == TexelFormat::R16Unorm && ty == VoxelType::F32 {
+        notes.push(
+            "f32 voxels stored as R16Unorm (16 bits over the value range): R32Float is not filterable here".into(),
+        );
+    } else if format == TexelFormat::R16Float && ty.significant_bits() > 11 {
         notes.push(format!(
             "{ty} voxels stored as R16Float (11 bits over the value range): {} is not filterable here",
             if ty == VoxelType::F32 { "R32Float" } else { "R16Unorm" }
@@ -866,7 +872,7 @@ pub fn value_mapping(format: TexelFormat, ty: VoxelType, range: (f32, f32)) -> (
     match (format, ty) {
         (TexelFormat::R8Unorm | TexelFormat::Rgba8Unorm | TexelFormat::Block(_), VoxelType::U8) => (255.0, 0.0),
         (TexelFormat::R16Unorm, VoxelType::I16) => (65535.0, -32768.0),
-        (TexelFormat::R16Unorm, _) => (65535.0, 0.0),
+        (TexelFormat::R16Unorm, VoxelType::U16) => (65535.0, 0.0),
         (TexelFormat::R32Float, _) => (1.0, 0.0),
         _ => (span, range.0),
     }
@@ -886,6 +892,9 @@ fn texel_bytes(data: &VoxelData, format: TexelFormat, scale: f32, offset: f32) -
             v.iter().flat_map(|&x| ((x as i32 + 32768) as u16).to_le_bytes()).collect()
         }
         (TexelFormat::R16Unorm, VoxelData::U16(v)) => v.iter().flat_map(|&x| x.to_le_bytes()).collect(),
+        (TexelFormat::R16Unorm, _) => {
+            (0..n).flat_map(|i| ((norm(i) * 65535.0).round().clamp(0.0, 65535.0) as u16).to_le_bytes()).collect()
+        }
         (TexelFormat::R32Float, VoxelData::F32(v)) => v.iter().flat_map(|&x| x.to_le_bytes()).collect(),
         _ => (0..n).flat_map(|i| half::f16::from_f32(norm(i)).to_le_bytes()).collect(),
     }
@@ -1194,6 +1203,30 @@ mod tests {
         }
         fn decode(&self, b: &[u8], w: u32, h: u32) -> Result<Vec<f32>, String> {
             Ok((0..w * h).map(|i| b[(((i / w) / 4 * (w / 4) + (i % w) / 4) * 8) as usize] as f32 / 255.0).collect())
+        }
+    }
+
+    #[test]
+    fn f32_voxels_take_sixteen_bits_over_their_range_without_r32float() {
+        let dims = [5, 4, 3];
+        let vals: Vec<f32> = (0..60).map(|i| (i as f32 * 0.731).sin() * 140.0 + 150.0).collect();
+        let vol = Volume::new(dims, Vec3::ONE, VoxelData::F32(vals.clone())).unwrap();
+        let (lo, hi) = vol.range();
+        for (r16unorm, r32float, want, tol) in [
+            (true, false, TexelFormat::R16Unorm, (hi - lo) / 65535.0 * 0.5 + 1e-4),
+            (false, false, TexelFormat::R16Float, (hi - lo) / 2048.0),
+            (true, true, TexelFormat::R32Float, 0.0),
+        ] {
+            let c = VolumeCaps { r16unorm, r32float, ..caps() };
+            let req =
+                VolumeRequest { path: VolumePath::Texture3d, compress: Compress::None, budget: None, pack: false };
+            let p = plan_volume(&c, dims, VoxelType::F32, &req).unwrap();
+            assert_eq!(p.format, want);
+            assert_eq!(p.notes.iter().any(|n| n.contains("f32 voxels stored as")), want != TexelFormat::R32Float);
+            let back = VolumeAsset::build(&vol, &p, None).unwrap().decode(None).unwrap();
+            for (i, &v) in vals.iter().enumerate() {
+                assert!((back.data().get(i) - v).abs() <= tol, "{want:?} {i}: {} vs {v}", back.data().get(i));
+            }
         }
     }
 

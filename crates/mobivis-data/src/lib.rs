@@ -20,6 +20,7 @@ pub mod env;
 pub mod gbuffer;
 pub mod gpu_volume;
 pub mod mesh;
+pub mod quality;
 pub mod slices;
 pub mod synthetic;
 pub mod texel;

@@ -129,6 +129,10 @@ pub struct RaycastSettings {
     pub tf: TransferFunction,
     /// Headlight.
     pub lighting: Lighting,
+    /// Crop box and clip planes.
+    pub clip: Clip,
+    /// Which pass of a progressive refinement this frame is ([`Sampling`]).
+    pub sampling: Sampling,
 }
 
 impl RaycastSettings {
@@ -149,11 +153,162 @@ pub fn jitter(px: u32, py: u32) -> f32 {
     (pcg(px ^ pcg(py)) >> 8) as f32 / 16_777_216.0
 }
 
+/// The most clip planes a ray cast takes (VTK's GPU ray caster takes six too).
+pub const MAX_CLIP_PLANES: usize = 6;
+
+/// A clip plane of the volume frame: keeps the points `p` with
+/// `normal · p ≥ offset`, the side the normal points to (as VTK's clipping
+/// planes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClipPlane {
+    /// Unit normal (volume frame).
+    pub normal: glam::Vec3,
+    /// `normal · p` of the plane's points.
+    pub offset: f32,
+}
+
+impl ClipPlane {
+    /// The plane through `point` keeping the side `normal` points to; `None`
+    /// for a zero or non-finite normal.
+    pub fn through(point: glam::Vec3, normal: glam::Vec3) -> Option<Self> {
+        let n = normal.try_normalize()?;
+        point.is_finite().then(|| ClipPlane { normal: n, offset: n.dot(point) })
+    }
+}
+
+/// Clipping of a ray cast: an axis-aligned crop box and up to
+/// [`MAX_CLIP_PLANES`] planes, all in the volume frame. A ray samples only
+/// where it is inside the crop box and on the kept side of every plane —
+/// one interval along the ray, since all of these are convex. Samples stay
+/// on the lattice of the unclipped ray (moving a plane does not shift them).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Clip {
+    /// The crop box `(min, max)`, volume frame.
+    pub crop: Option<(glam::Vec3, glam::Vec3)>,
+    /// The clip planes (at most [`MAX_CLIP_PLANES`]).
+    pub planes: Vec<ClipPlane>,
+}
+
+impl Clip {
+    /// Whether nothing is clipped.
+    pub fn is_none(&self) -> bool {
+        self.crop.is_none() && self.planes.is_empty()
+    }
+
+    /// The part of `[a, b]` of the ray `o + t·dir` that is kept (empty when
+    /// the result has `a ≥ b`). The shader's `clip_interval`, same formulas.
+    pub fn interval(&self, o: glam::Vec3, dir: glam::Vec3, mut a: f32, mut b: f32) -> (f32, f32) {
+        if let Some((lo, hi)) = self.crop {
+            let d = safe_dir(dir);
+            let t1 = (lo - o) / d;
+            let t2 = (hi - o) / d;
+            a = a.max(t1.min(t2).max_element());
+            b = b.min(t1.max(t2).min_element());
+        }
+        for pl in &self.planes {
+            let f0 = pl.normal.dot(o) - pl.offset;
+            let fd = pl.normal.dot(dir);
+            if fd.abs() < 1e-12 {
+                if f0 < 0.0 {
+                    b = a;
+                }
+            } else if fd > 0.0 {
+                a = a.max(-f0 / fd);
+            } else {
+                b = b.min(-f0 / fd);
+            }
+        }
+        (a, b)
+    }
+}
+
+/// The sample indices `[k0, k1)` of a ray whose `n` samples lie at
+/// `t0 + (k + j)·step`, that fall in `[a, b]`.
+pub fn samples_in(t0: f32, step: f32, j: f32, n: u32, a: f32, b: f32) -> (u32, u32) {
+    let k0 = ((a - t0) / step - j).ceil().max(0.0);
+    let k1 = ((b - t0) / step - j).floor() + 1.0;
+    let k0 = (k0.min(n as f32)) as u32;
+    let k1 = (k1.clamp(0.0, n as f32)) as u32;
+    (k0, k1.max(k0))
+}
+
+/// Progressive refinement: frame `pass` of `passes` offsets every ray's
+/// samples by `pass / passes` of a step (modulo one step), so after all the
+/// passes each pixel has sampled a lattice `passes` times finer, and their
+/// mean converges to the render at `step / passes` without its cost in one
+/// frame. Pass 0 is the plain image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sampling {
+    /// This pass, `0 ≤ pass < passes`.
+    pub pass: u32,
+    /// Passes of the refinement (1: none).
+    pub passes: u32,
+}
+
+impl Default for Sampling {
+    fn default() -> Self {
+        Sampling { pass: 0, passes: 1 }
+    }
+}
+
+impl Sampling {
+    /// The offset this pass adds to every ray's first sample, in steps.
+    pub fn offset(self) -> f32 {
+        (self.pass % self.passes.max(1)) as f32 / self.passes.max(1) as f32
+    }
+}
+
+/// The offset of the first sample of pixel `(px, py)`'s ray, in steps:
+/// `0.5` (or the [`jitter`] hash), plus the [`Sampling`] pass's offset,
+/// modulo one step.
+pub fn sample_offset(s: &RaycastSettings, px: u32, py: u32) -> f32 {
+    let j = if s.jitter { jitter(px, py) } else { 0.5 };
+    (j + s.sampling.offset()).fract()
+}
+
+/// Opaque geometry a volume is composited with: per pixel, the depth of
+/// the nearest opaque surface — its distance from the eye along the view
+/// direction (the linear depth a G-buffer stores; `f32::INFINITY` where
+/// there is none) — and its colour. Rays stop at the surface and the
+/// volume is composited over its colour, `C + (1 − A) · colour`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Backdrop {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Linear depth per pixel, rows top to bottom.
+    pub depth: Vec<f32>,
+    /// RGBA8 colour per pixel (alpha ignored), rows top to bottom.
+    pub color: Vec<[u8; 4]>,
+}
+
+impl Backdrop {
+    /// The texel under pixel `(px, py)` of a `width × height` image (the
+    /// backdrop is sampled nearest, so a reduced-resolution frame reads it
+    /// at its own pixel centres).
+    pub fn texel(&self, px: u32, py: u32, width: u32, height: u32) -> usize {
+        let x = (((px as f32 + 0.5) * self.width as f32 / width as f32) as u32).min(self.width - 1);
+        let y = (((py as f32 + 0.5) * self.height as f32 / height as f32) as u32).min(self.height - 1);
+        (y * self.width + x) as usize
+    }
+
+    /// The ray parameter of the surface under pixel `(px, py)` for a ray of
+    /// unit direction `dir`, with the camera looking along `forward`.
+    pub fn ray_t(&self, i: usize, dir: glam::Vec3, forward: glam::Vec3) -> f32 {
+        let z = self.depth[i];
+        if z.is_finite() { z / dir.dot(forward).max(1e-6) } else { f32::INFINITY }
+    }
+}
+
+fn safe_dir(dir: glam::Vec3) -> glam::Vec3 {
+    glam::Vec3::from_array(dir.to_array().map(|c| if c.abs() < 1e-8 { if c < 0.0 { -1e-8 } else { 1e-8 } } else { c }))
+}
+
 /// Slab intersection of a ray with the box `±half`: `(t_near, t_far)`;
 /// direction components are kept away from zero by `1e-8` as in the shader.
 pub fn intersect_box(origin: glam::Vec3, dir: glam::Vec3, half: glam::Vec3) -> (f32, f32) {
-    let d = dir.to_array().map(|c| if c.abs() < 1e-8 { if c < 0.0 { -1e-8 } else { 1e-8 } } else { c });
-    let d = glam::Vec3::from_array(d);
+    let d = safe_dir(dir);
     let t1 = (-half - origin) / d;
     let t2 = (half - origin) / d;
     let tmin = t1.min(t2);

@@ -12,6 +12,36 @@ struct Ellipsoid {
     phi_deg: f32,
 }
 
+/// VTK's wavelet (`vtkRTAnalyticSource` with its default parameters), the
+/// field of VTK's own GPU ray-cast benchmark: `n³` `f32` voxels of unit
+/// spacing over the extent `−(n/2 − 1) … n/2` per axis (for 256:
+/// `−127 … 128`, as `TestGPURayCastMapperBenchmark`), value
+/// `255·exp(−(x² + y² + z²) / (2·0.5²)) + 10 sin(60x) + 18 sin(30y) + 5 cos(40z)`
+/// with `x = −i / (n − 1)` for extent index `i` (VTK's centre 0 and scale
+/// `1 / (extent max − extent min)`), computed in `f64` as VTK does.
+pub fn wavelet(n: u32) -> Volume {
+    let n = n.max(2);
+    let lo = -(n as i64 / 2 - 1);
+    let scale = 1.0 / (n - 1) as f64;
+    let coord = |i: u32| -((lo + i as i64) as f64) * scale;
+    let mut v = Vec::with_capacity((n as usize).pow(3));
+    for k in 0..n {
+        let z = coord(k);
+        let zf = (5.0 * (40.0 * z).cos()) as f32 as f64;
+        for j in 0..n {
+            let y = coord(j);
+            let yf = (18.0 * (30.0 * y).sin()) as f32 as f64;
+            for i in 0..n {
+                let x = coord(i);
+                let sum = x * x + y * y + z * z;
+                let xf = (10.0 * (60.0 * x).sin()) as f32 as f64;
+                v.push((255.0 * (-sum * 2.0).exp() + xf + yf + zf) as f32);
+            }
+        }
+    }
+    Volume::new([n; 3], Vec3::ONE, VoxelData::F32(v)).expect("a valid wavelet volume")
+}
+
 /// The "modified" 3D Shepp–Logan head phantom (Toft's higher-contrast
 /// intensities on the ellipsoids of Kak & Slaney's 3D extension, as in
 /// Schabel's `phantom3d`), as `i16` voxels in tenths (0…1000), so it exercises
@@ -246,6 +276,29 @@ pub fn inside_corner() -> crate::mesh::Scene {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_wavelet_is_vtks_formula() {
+        // At its centre 255 + 5 cos 0 = 260; the range stays near VTK's
+        // default wavelet's 37.3531 … 276.829 (it depends on the extent).
+        let w = wavelet(22);
+        assert_eq!(w.dims(), [22; 3]);
+        let c = w.voxel(10, 10, 10);
+        assert!((c - 260.0).abs() < 1e-4, "{c}");
+        let small = {
+            // Extent −10 … 10 is 21 points; ours is even-sized, so check the
+            // formula at its corner (−10/21 on every axis) instead.
+            let x = 10.0f64 / 21.0;
+            255.0 * (-(3.0 * x * x) * 2.0).exp()
+                + (10.0 * (60.0 * x).sin()) as f32 as f64
+                + (18.0 * (30.0 * x).sin()) as f32 as f64
+                + (5.0 * (40.0 * x).cos()) as f32 as f64
+        };
+        let corner = w.voxel(0, 0, 0) as f64;
+        assert!((corner - small).abs() < 1e-4, "{corner} vs {small}");
+        let (lo, hi) = wavelet(64).range();
+        assert!((20.0..50.0).contains(&lo) && (260.0..300.0).contains(&hi), "{lo} … {hi}");
+    }
 
     #[test]
     fn the_corner_faces_into_itself() {

@@ -93,7 +93,21 @@ pub enum TfError {
 }
 
 /// The built-in presets, by name.
-pub const PRESET_NAMES: &[&str] = &["ct-bone", "ct-soft-tissue", "ct-lung", "ct-muscle", "mr-default", "mip-grey"];
+pub const PRESET_NAMES: &[&str] = &[
+    "ct-bone",
+    "ct-soft-tissue",
+    "ct-lung",
+    "ct-muscle",
+    "mr-default",
+    "mip-grey",
+    "ct-aaa",
+    "ct-cardiac",
+    "ct-chest-contrast",
+    "ct-coronary",
+    "mr-angio",
+    "mr-t2-brain",
+    "vtk-wavelet",
+];
 
 const PRESETS: &[(&str, &str)] = &[
     ("ct-bone", include_str!("../presets/ct-bone.json")),
@@ -102,6 +116,13 @@ const PRESETS: &[(&str, &str)] = &[
     ("ct-muscle", include_str!("../presets/ct-muscle.json")),
     ("mr-default", include_str!("../presets/mr-default.json")),
     ("mip-grey", include_str!("../presets/mip-grey.json")),
+    ("ct-aaa", include_str!("../presets/ct-aaa.json")),
+    ("ct-cardiac", include_str!("../presets/ct-cardiac.json")),
+    ("ct-chest-contrast", include_str!("../presets/ct-chest-contrast.json")),
+    ("ct-coronary", include_str!("../presets/ct-coronary.json")),
+    ("mr-angio", include_str!("../presets/mr-angio.json")),
+    ("mr-t2-brain", include_str!("../presets/mr-t2-brain.json")),
+    ("vtk-wavelet", include_str!("../presets/vtk-wavelet.json")),
 ];
 
 impl TransferFunction {
@@ -189,6 +210,67 @@ impl TransferFunction {
             return Err(TfError::Empty(self.name.clone()));
         }
         self.color.remove(i);
+        Ok(())
+    }
+
+    /// The span `(width, center)` of the control points, first to last of
+    /// colour and opacity together (the function's units): the window/level
+    /// a [`Self::set_window_level`] edit starts from.
+    pub fn window_level(&self) -> (f32, f32) {
+        let xs = self.color.iter().map(|p| p[0]).chain(self.opacity.iter().map(|p| p[0]));
+        let (lo, hi) = xs.fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), x| (l.min(x), h.max(x)));
+        (hi - lo, 0.5 * (lo + hi))
+    }
+
+    /// Window/level as a transfer-function edit (3D Slicer's shift and
+    /// scale of a preset): every colour and opacity point moves by the one
+    /// linear map that takes the points' span ([`Self::window_level`]) to
+    /// `center ± width / 2`, so the shape of the function is kept. A function
+    /// whose points all sit at one position spreads them over the window
+    /// evenly. Refused (the function unchanged) unless `width > 0` and both
+    /// are finite.
+    pub fn set_window_level(&mut self, width: f32, center: f32) -> Result<(), TfError> {
+        if !(width.is_finite() && center.is_finite() && width > 0.0) {
+            return Err(TfError::BadValue {
+                name: self.name.clone(),
+                what: format!("window {width} / level {center}: the width must be positive and both finite"),
+            });
+        }
+        let (w0, c0) = self.window_level();
+        let lo = center - 0.5 * width;
+        let map = |x: f32| if w0 > 0.0 { lo + (x - (c0 - 0.5 * w0)) / w0 * width } else { center };
+        for p in &mut self.color {
+            p[0] = map(p[0]);
+        }
+        for p in &mut self.opacity {
+            p[0] = map(p[0]);
+        }
+        Ok(())
+    }
+
+    /// Replaces the colour points with the colour map `name` over the
+    /// points' span (opacity is kept): `grey`, `cool-warm` (Moreland's
+    /// diverging map, ParaView's default), `hot` (black–red–yellow–white) or
+    /// `bone` (grey with a blue tint, as VTK's and MATLAB's). Unknown names
+    /// are refused, the function unchanged.
+    pub fn set_colormap(&mut self, name: &str) -> Result<(), TfError> {
+        let stops: &[[f32; 4]] = match name {
+            "grey" | "gray" => &[[0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0]],
+            "cool-warm" => &[[0.0, 0.230, 0.299, 0.754], [0.5, 0.865, 0.865, 0.865], [1.0, 0.706, 0.016, 0.150]],
+            "hot" => &[[0.0, 0.0, 0.0, 0.0], [0.375, 1.0, 0.0, 0.0], [0.75, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0]],
+            "bone" => {
+                &[[0.0, 0.0, 0.0, 0.0], [0.375, 0.319, 0.319, 0.444], [0.75, 0.652, 0.777, 0.777], [1.0, 1.0, 1.0, 1.0]]
+            }
+            _ => {
+                return Err(TfError::BadValue {
+                    name: self.name.clone(),
+                    what: format!("unknown colour map '{name}' (use grey, cool-warm, hot or bone)"),
+                });
+            }
+        };
+        let (w, c) = self.window_level();
+        let lo = c - 0.5 * w;
+        self.color = stops.iter().map(|s| [lo + s[0] * w, s[1], s[2], s[3]]).collect();
         Ok(())
     }
 
@@ -361,6 +443,35 @@ mod edit_tests {
         assert!(tf.remove_opacity_point(0).is_err(), "the last opacity point stays");
         tf.opacity = before.opacity.clone();
         assert_eq!(tf, before);
+    }
+
+    #[test]
+    fn window_level_shifts_and_scales_the_points() {
+        let mut tf = TransferFunction::preset("ct-bone").unwrap();
+        let before = tf.clone();
+        let (w0, c0) = tf.window_level();
+        assert_eq!((w0, c0), (3071.0 + 3024.0, 0.5 * (3071.0 - 3024.0)));
+        tf.set_window_level(400.0, 40.0).unwrap();
+        assert_eq!(tf.window_level(), (400.0, 40.0));
+        // The shape is kept: a value at the same relative position has the
+        // same colour and opacity as before.
+        for u in [0.0f32, 0.13, 0.5, 0.77, 1.0] {
+            let old = before.eval(c0 - 0.5 * w0 + u * w0, (0.0, 1.0));
+            let new = tf.eval(40.0 - 200.0 + u * 400.0, (0.0, 1.0));
+            for k in 0..4 {
+                assert!((old[k] - new[k]).abs() < 1e-4, "u {u}: {old:?} vs {new:?}");
+            }
+        }
+        let kept = tf.clone();
+        assert!(tf.set_window_level(0.0, 40.0).is_err());
+        assert!(tf.set_window_level(f32::NAN, 40.0).is_err());
+        assert_eq!(tf, kept);
+        // Colour maps span the points, keep the opacity.
+        tf.set_colormap("cool-warm").unwrap();
+        assert_eq!(tf.opacity, kept.opacity);
+        assert_eq!(tf.eval(40.0, (0.0, 1.0))[..3], [0.865, 0.865, 0.865]);
+        assert!(tf.set_colormap("rainbow").is_err());
+        assert_eq!(TransferFunction::from_json(&tf.to_json()).unwrap(), tf);
     }
 
     #[test]

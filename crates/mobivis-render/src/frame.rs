@@ -3,9 +3,17 @@
 //! A volume frame today is one pass:
 //!
 //! 1. **raycast** — one fullscreen triangle; each fragment casts its ray
-//!    through the 3D texture ([`crate::volume::VolumeRaycaster::record`]).
+//!    through the 3D texture or mosaic ([`crate::volume::VolumeRaycaster::record`]),
+//!    between the box's and the clipping's bounds and the opaque geometry's
+//!    depth (a [`crate::volume::BackdropTexture`]), jumping empty bricks;
 //!
 //! then a timestamp resolve and, when asked, the readback of the target.
+//! Under the quality controller ([`crate::volume::ProgressiveRenderer`]) a
+//! second pass follows:
+//!
+//! 2. **present** — the ray-cast image upsampled into the output
+//!    (interactive frames) or blended into it as the running mean of the
+//!    refinement passes.
 //!
 //! A scene frame ([`crate::scene::SceneRenderer::render_into`]) is, along
 //! the deferred path:
@@ -95,7 +103,32 @@ pub fn render_volume_frame_skipping(
     skip: Option<&crate::volume::SkipTexture>,
     target: &OffscreenTarget,
 ) -> Result<FrameStats, GpuError> {
-    let bind = caster.bind_skipping(gpu, vol, lut, settings, skip)?;
+    render_volume_frame_with(gpu, caster, &VolumeInputs { vol, lut, skip, backdrop: None }, settings, target)
+}
+
+/// What a volume frame reads besides its settings.
+#[derive(Debug, Clone, Copy)]
+pub struct VolumeInputs<'a> {
+    /// The volume.
+    pub vol: &'a VolumeTexture,
+    /// Its transfer-function table ([`VolumeRaycaster::lut_texture`]).
+    pub lut: &'a wgpu::Texture,
+    /// Empty-space skipping, where on.
+    pub skip: Option<&'a crate::volume::SkipTexture>,
+    /// Opaque geometry to composite with, where there is some.
+    pub backdrop: Option<&'a crate::volume::BackdropTexture>,
+}
+
+/// [`render_volume_frame_skipping`] with every input of [`VolumeInputs`].
+pub fn render_volume_frame_with(
+    gpu: &Gpu,
+    caster: &VolumeRaycaster,
+    inputs: &VolumeInputs<'_>,
+    settings: &RaycastSettings,
+    target: &OffscreenTarget,
+) -> Result<FrameStats, GpuError> {
+    let vol = inputs.vol;
+    let bind = caster.bind_with(gpu, vol, inputs.lut, settings, inputs.skip, inputs.backdrop)?;
     let mut timer = GpuTimer::new(gpu, 1);
     let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("volume frame") });
     caster.record(&mut enc, target, vol, &bind, &mut timer)?;

@@ -1,5 +1,6 @@
 //! The one way passes draw: a fullscreen triangle (`vs_main` of the pass's
-//! shader, no vertex buffers) into colour targets, no depth, no blending.
+//! shader, no vertex buffers) into colour targets, no depth, no blending
+//! (or one blend state, for accumulating passes).
 
 use mobivis_gpu::wgpu;
 
@@ -12,9 +13,22 @@ pub(crate) fn fullscreen_pipeline(
     fs_entry: &str,
     formats: &[wgpu::TextureFormat],
 ) -> wgpu::RenderPipeline {
+    fullscreen_pipeline_blend(device, label, layout, module, fs_entry, formats, None)
+}
+
+/// [`fullscreen_pipeline`] with `blend` on every target.
+pub(crate) fn fullscreen_pipeline_blend(
+    device: &wgpu::Device,
+    label: &str,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    fs_entry: &str,
+    formats: &[wgpu::TextureFormat],
+    blend: Option<wgpu::BlendState>,
+) -> wgpu::RenderPipeline {
     let targets: Vec<Option<wgpu::ColorTargetState>> = formats
         .iter()
-        .map(|&format| Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL }))
+        .map(|&format| Some(wgpu::ColorTargetState { format, blend, write_mask: wgpu::ColorWrites::ALL }))
         .collect();
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some(label),

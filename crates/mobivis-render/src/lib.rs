@@ -21,7 +21,9 @@ mod fullscreen;
 pub mod scene;
 pub mod volume;
 
-pub use frame::{FrameStats, render_volume_frame, render_volume_frame_skipping};
+pub use frame::{
+    FrameStats, VolumeInputs, render_volume_frame, render_volume_frame_skipping, render_volume_frame_with,
+};
 pub use volume::{VolumeRaycaster, VolumeTexture};
 
 /// Parses and validates a WGSL module with naga (every flag, no optional

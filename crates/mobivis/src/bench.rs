@@ -22,12 +22,33 @@ pub(crate) struct BenchVolumeArgs {
     /// Volume to render (default: the CT of $MOBIVIS_DATA, else a 256³ Shepp–Logan phantom).
     #[arg(long)]
     pub(crate) input: Option<PathBuf>,
-    /// Timed frames.
-    #[arg(long, default_value_t = 50)]
-    pub(crate) frames: u32,
-    /// Untimed frames first.
-    #[arg(long, default_value_t = 5)]
-    pub(crate) warmup: u32,
+    /// Timed frames [default: 50; --protocol vtk: 100].
+    #[arg(long)]
+    pub(crate) frames: Option<u32>,
+    /// Untimed frames first [default: 5; --protocol vtk: 20].
+    #[arg(long)]
+    pub(crate) warmup: Option<u32>,
+    /// A published benchmark's scene: `vtk` is VTK's TestGPURayCastMapperBenchmark — its 256³ wavelet
+    /// (vtkRTAnalyticSource), the cool-to-warm transfer function `vtk-wavelet`, 900×900, 20 warm-up and 100 timed
+    /// frames rotating 1° per frame, one sample per voxel — run with and without skipping (implies --compare-skip).
+    /// --size, --frames, --warmup, --step and --preset still override it.
+    #[arg(long, value_name = "vtk", conflicts_with_all = ["input", "compare_paths"])]
+    pub(crate) protocol: Option<String>,
+    /// Simulate a drag: this many interactive frames (2° of azimuth each, the elevation swinging ±10°) under the
+    /// quality controller, then the still image refined until converged; runs `mobivis/interactive` and
+    /// `mobivis/still`.
+    #[arg(long, value_name = "FRAMES", conflicts_with_all = ["compare_paths", "compare_skip", "protocol"])]
+    pub(crate) drag: Option<u32>,
+    /// Frame-time target of interactive frames (--drag), milliseconds.
+    #[arg(long, value_name = "MS", default_value_t = 50.0)]
+    pub(crate) target_ms: f64,
+    /// Also time the transfer-function rebuild (the brick occupancy) of an N³ wavelet, e.g. 512: run
+    /// `mobivis/tf-rebuild`.
+    #[arg(long, value_name = "N")]
+    pub(crate) tf_rebuild: Option<u32>,
+    /// Write the CPU reference of the first timed frame here (PNG), e.g. to score a peer's image.
+    #[arg(long, value_name = "FILE.png")]
+    pub(crate) save_reference: Option<PathBuf>,
     /// Write the bench JSON here.
     #[arg(long, value_name = "OUT.json")]
     pub(crate) json: Option<PathBuf>,
@@ -66,11 +87,55 @@ pub(crate) fn percentile(sorted: &[f64], q: f64) -> f64 {
     sorted[i]
 }
 
-pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
-    if a.frames == 0 || a.frames > 100_000 {
-        return Err(bad("--frames must be between 1 and 100000"));
+impl BenchVolumeArgs {
+    pub(crate) fn frames(&self) -> u32 {
+        self.frames.unwrap_or(50)
     }
-    let (name, vol, asset): (String, Volume, Option<VolumeAsset>) = match a.input.clone().or_else(default_input) {
+
+    pub(crate) fn warmup(&self) -> u32 {
+        self.warmup.unwrap_or(5)
+    }
+
+    /// These options with `--protocol`'s scene filled in where not given.
+    fn resolved(&self) -> Result<Self> {
+        let mut r = self.clone();
+        match self.protocol.as_deref().map(str::to_ascii_lowercase).as_deref() {
+            None => {}
+            Some("vtk") => {
+                r.frames.get_or_insert(100);
+                r.warmup.get_or_insert(20);
+                r.view.size.get_or_insert_with(|| "900x900".into());
+                r.view.step.get_or_insert(1.0);
+                if r.view.tf.is_none() && r.view.tf_value.is_none() {
+                    r.view.preset.get_or_insert_with(|| "vtk-wavelet".into());
+                }
+                if r.view.view.is_none() {
+                    r.view.camera.get_or_insert_with(|| "0,0".into());
+                }
+                r.compare_skip = true;
+            }
+            Some(p) => return Err(bad(format!("--protocol '{p}': the one protocol is 'vtk'"))),
+        }
+        Ok(r)
+    }
+}
+
+pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
+    let a = &a.resolved()?;
+    if a.frames() == 0 || a.frames() > 100_000 || a.warmup() > 100_000 {
+        return Err(bad("--frames must be between 1 and 100000, --warmup at most 100000"));
+    }
+    if !(a.target_ms.is_finite() && (1.0..=60_000.0).contains(&a.target_ms)) {
+        return Err(bad(format!("--target-ms {}: expected 1 to 60000 ms", a.target_ms)));
+    }
+    if a.drag.is_some_and(|n| n == 0 || n > 100_000) {
+        return Err(bad("--drag must be between 1 and 100000 frames"));
+    }
+    if a.tf_rebuild.is_some_and(|n| !(8..=1024).contains(&n)) {
+        return Err(bad("--tf-rebuild N: N must be between 8 and 1024"));
+    }
+    let input = if a.protocol.is_some() { None } else { a.input.clone().or_else(default_input) };
+    let (name, vol, asset): (String, Volume, Option<VolumeAsset>) = match input {
         Some(p) => {
             let input = InputArgs {
                 input: p.clone(),
@@ -84,6 +149,7 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
             let (vol, asset) = load_input(&input)?;
             (p.display().to_string(), vol, asset)
         }
+        None if a.protocol.is_some() => ("vtk-wavelet-256".into(), synthetic::wavelet(256), None),
         None => {
             println!("no --input and no CT under $MOBIVIS_DATA: using a 256³ Shepp–Logan phantom");
             ("shepp-logan-256".into(), synthetic::shepp_logan(256), None)
@@ -98,6 +164,9 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     let gpu = Gpu::from_env()?;
     let caps = gpu.capabilities().clone();
     let asked = a.gpu.request()?;
+    if let Some(n) = a.drag {
+        return crate::drag::run(&gpu, &name, &vol, asset.as_ref(), &asked, n, a);
+    }
     let requests: Vec<(VolumeRequest, Renderer, bool)> = if a.compare_skip {
         vec![(asked, Renderer::Raycast, true), (asked, Renderer::Raycast, false)]
     } else if a.compare_paths {
@@ -186,6 +255,24 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
         runs.push(run);
     }
     println!("{footer}, {} ({}, tier {})", caps.adapter, caps.backend, caps.tier);
+    if let Some(n) = a.tf_rebuild {
+        runs.push(tf_rebuild(n, &a.view)?);
+    }
+    if let (Some(path), Some(r)) = (&a.save_reference, &reference) {
+        let (w, h) = prepare(&vol, Geometry::of(&vol), &a.view).map(|p| (p.settings.width, p.settings.height))?;
+        mobivis_io::write_png(path, w, h, r)?;
+        println!("wrote the CPU reference of the first timed frame to {}", path.display());
+    }
+    write_json(a, &caps, &name, runs)
+}
+
+/// Writes the bench JSON of DESIGN.md where `--json` asks.
+pub(crate) fn write_json(
+    a: &BenchVolumeArgs,
+    caps: &mobivis_gpu::Capabilities,
+    name: &str,
+    runs: Vec<serde_json::Value>,
+) -> Result<()> {
     if let Some(path) = &a.json {
         let doc = json!({
             "bench": "volume",
@@ -239,15 +326,16 @@ fn measure(
     let mut psnr = None;
     let mut first = None;
     let mut first_samples = None;
-    for i in 0..a.warmup + a.frames {
+    let (warmup, frames) = (a.warmup(), a.frames());
+    for i in 0..warmup + frames {
         // Timed frame k is k° around the superior axis (VTK's benchmarks
         // rotate 1° per frame); warm-up frames stay at the start.
-        let o = Orbit { azimuth_deg: base.azimuth_deg + i.saturating_sub(a.warmup) as f32, ..base };
+        let o = Orbit { azimuth_deg: base.azimuth_deg + i.saturating_sub(warmup) as f32, ..base };
         if a.view.view.is_none() {
             p.settings.camera = Camera::orbit(vol.anatomical_axes(), geom.extent, o, a.view.ortho, aspect);
         }
         let stats = gv.frame(gpu, &inputs, &p.settings, &target)?;
-        if i == a.warmup {
+        if i == warmup {
             let got = target.read(gpu)?;
             if a.compare_skip {
                 // The samples the rays take at this frame, by the CPU twin.
@@ -262,7 +350,7 @@ fn measure(
             }
             first = Some(got);
         }
-        if i >= a.warmup {
+        if i >= warmup {
             wall.push(stats.wall_ms);
             if let Some(g) = stats.gpu_ms() {
                 gpu_ms.push(g);
@@ -274,7 +362,7 @@ fn measure(
     gpu_ms.sort_by(f64::total_cmp);
     // Frame stats count samples without skipping; with --compare-skip the
     // CPU twin's count of the first frame stands for every frame.
-    let spf = first_samples.map_or(samples as f64 / a.frames as f64, |n| n as f64);
+    let spf = first_samples.map_or(samples as f64 / frames as f64, |n| n as f64);
     let s = &p.settings;
     let layout = match (renderer, gv.texture().layout) {
         (Renderer::Slices2d, _) => "slices2d",
@@ -297,8 +385,8 @@ fn measure(
         s.mode.name(),
         s.step_voxels,
         s.step,
-        a.frames,
-        a.warmup
+        frames,
+        warmup
     );
     let json = json!({
         "name": name,
@@ -306,8 +394,9 @@ fn measure(
         "ms_p95": percentile(&wall, 0.95),
         "gpu_ms_p50": (!gpu_ms.is_empty()).then(|| percentile(&gpu_ms, 0.5)),
         "gpu_ms_p95": (!gpu_ms.is_empty()).then(|| percentile(&gpu_ms, 0.95)),
-        "frames": a.frames,
+        "frames": frames,
         "samples_per_frame": spf,
+        "samples_upper_bound": samples as f64 / frames as f64,
         "skip": inputs.skip.is_some(),
         "occupancy_ms": inputs.occupancy_ms,
         "psnr_vs_reference": psnr.map(|v| if v.is_finite() { v } else { 99.0 }),
@@ -335,4 +424,49 @@ fn measure(
         footer,
         json,
     })
+}
+
+/// Times the transfer-function rebuild of an `n³` wavelet: the occupancy of
+/// its brick grid for a sequence of edited opacity ramps (the work a drag of
+/// a transfer-function point costs before the next frame), on the CPU.
+fn tf_rebuild(n: u32, view: &ViewArgs) -> Result<serde_json::Value> {
+    use mobivis_data::bricks::{BRICK, BrickGrid};
+    let t = std::time::Instant::now();
+    let vol = synthetic::wavelet(n);
+    let made_ms = t.elapsed().as_secs_f64() * 1e3;
+    let t = std::time::Instant::now();
+    let grid = BrickGrid::build(&vol, BRICK);
+    let grid_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mut p = prepare(&vol, Geometry::of(&vol), &ViewArgs { size: Some("64x64".into()), ..view.clone() })?;
+    let range = vol.range();
+    let mut times = Vec::new();
+    let mut occupied = 0usize;
+    for k in 0..40u32 {
+        // Drag the ramp's start across the range, as an editor would.
+        let lo = range.0 + (range.1 - range.0) * (0.1 + 0.02 * k as f32);
+        p.settings.tf = mobivis_data::TransferFunction::window_ramp(lo, range.1);
+        let t = std::time::Instant::now();
+        let occ = grid.occupancy(&p.settings, range, 0.0);
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        occupied = occ.map_or(0, |o| o.iter().filter(|&&b| b != 0).count());
+    }
+    times.sort_by(f64::total_cmp);
+    let bricks = grid.dims.iter().map(|&d| d as usize).product::<usize>();
+    println!(
+        "\ntf rebuild, {n}³ wavelet ({bricks} bricks of {BRICK}³): occupancy p50 {:.2} ms, p95 {:.2} ms \
+         (grid built once in {grid_ms:.0} ms, volume made in {made_ms:.0} ms; {occupied} bricks occupied at the last edit)",
+        percentile(&times, 0.5),
+        percentile(&times, 0.95)
+    );
+    Ok(json!({
+        "name": "mobivis/tf-rebuild",
+        "ms_p50": percentile(&times, 0.5),
+        "ms_p95": percentile(&times, 0.95),
+        "edits": times.len(),
+        "volume": format!("wavelet {n}³"),
+        "bricks": bricks,
+        "brick": BRICK,
+        "grid_build_ms": grid_ms,
+        "where": "cpu",
+    }))
 }

@@ -5,6 +5,7 @@ mod ao;
 mod bake_volume;
 mod bench;
 mod demo;
+mod drag;
 mod env;
 mod errors;
 mod info;

@@ -11,8 +11,8 @@ use mobivis_io::{RawParams, ReadOptions};
 use mobivis_render::frame::FrameStats;
 use mobivis_render::volume::SkipTexture;
 use mobivis_render::volume::VolumePath;
-use mobivis_render::volume::{SliceRenderer, SliceVolume};
-use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame_skipping};
+use mobivis_render::volume::{ProgressiveRenderer, RefineFrame, SliceRenderer, SliceVolume};
+use mobivis_render::{VolumeInputs, VolumeRaycaster, VolumeTexture, render_volume_frame_skipping};
 
 use crate::errors::bad;
 use crate::view::{Geometry, ViewArgs, parse_list, prepare};
@@ -126,6 +126,9 @@ pub(crate) struct RenderVolumeArgs {
     /// transparent, or below the iso value; the image is the same).
     #[arg(long)]
     pub(crate) no_skip: bool,
+    /// Save the transfer function used (after --tf-wl and --colormap) as a TF file `--tf` reads back.
+    #[arg(long, value_name = "FILE.json")]
+    pub(crate) save_tf: Option<PathBuf>,
 }
 
 /// How a volume goes on the GPU.
@@ -317,8 +320,35 @@ impl GpuVolume {
             Kind::Ray(t) => {
                 render_volume_frame_skipping(gpu, &self.caster, t, &inputs.lut, s, inputs.skip.as_ref(), target)?
             }
-            Kind::Slices(r, v) => r.render(gpu, v, s, target)?,
+            Kind::Slices(r, v) => {
+                if !s.clip.is_none() {
+                    return Err(bad("--crop and --clip need the ray caster (--path auto, 3d or mosaic)"));
+                }
+                r.render(gpu, v, s, target)?
+            }
         })
+    }
+
+    /// Renders the frame `plan` of the quality controller into `pr`'s output
+    /// (the ray caster only: interactive frames at reduced resolution,
+    /// refinement passes accumulated).
+    pub(crate) fn progressive(
+        &self,
+        gpu: &Gpu,
+        inputs: &FrameInputs,
+        s: &RaycastSettings,
+        plan: &mobivis_data::quality::FramePlan,
+        pr: &mut ProgressiveRenderer,
+    ) -> Result<RefineFrame> {
+        match &self.kind {
+            Kind::Ray(t) => {
+                let vi = VolumeInputs { vol: t, lut: &inputs.lut, skip: inputs.skip.as_ref(), backdrop: None };
+                Ok(pr.render(gpu, &self.caster, &vi, s, plan)?)
+            }
+            Kind::Slices(..) => {
+                Err(bad("adaptive and progressive frames need the ray caster (--path auto, 3d or mosaic)"))
+            }
+        }
     }
 
     /// The transfer-function table of `s` and, where `skip` is on and the
@@ -447,5 +477,9 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
     );
     mobivis_io::write_png(&a.output, s.width, s.height, &pixels)?;
     println!("wrote {}", a.output.display());
+    if let Some(path) = &a.save_tf {
+        mobivis_io::atomic_write(path, s.tf.to_json().as_bytes())?;
+        println!("wrote the transfer function to {}", path.display());
+    }
     Ok(())
 }

@@ -2,6 +2,7 @@
 //! decides default cameras, presets, windows and the exact mode.
 
 use anyhow::Result;
+use mobivis_data::raycast::{Clip, ClipPlane, MAX_CLIP_PLANES};
 use mobivis_data::{Camera, Lighting, Orbit, RaycastSettings, RenderMode, TransferFunction, ViewAxis, Volume};
 
 use crate::errors::bad;
@@ -12,7 +13,8 @@ pub(crate) struct ViewArgs {
     /// Rendering mode.
     #[arg(long, default_value = "composite", value_parser = parse_mode)]
     pub(crate) mode: RenderMode,
-    /// Transfer-function preset (ct-bone, ct-soft-tissue, ct-lung, ct-muscle, mr-default, mip-grey).
+    /// Transfer-function preset (ct-bone, ct-soft-tissue, ct-lung, ct-muscle, ct-aaa, ct-cardiac, ct-chest-contrast,
+    /// ct-coronary, mr-default, mr-angio, mr-t2-brain, mip-grey, vtk-wavelet; sources in each preset file).
     #[arg(long, conflicts_with = "tf")]
     pub(crate) preset: Option<String>,
     /// Transfer function JSON file (see the README for the format).
@@ -42,6 +44,20 @@ pub(crate) struct ViewArgs {
     /// Turn off jittered ray starts.
     #[arg(long)]
     pub(crate) no_jitter: bool,
+    /// Window/level of the transfer function, WIDTH,CENTER in its units: its points are shifted and scaled so their
+    /// span becomes CENTER ± WIDTH/2 (3D Slicer's shift/scale of a preset).
+    #[arg(long, value_name = "WIDTH,CENTER", allow_hyphen_values = true)]
+    pub(crate) tf_wl: Option<String>,
+    /// Replace the transfer function's colours with a colour map over its span: grey, cool-warm, hot, bone.
+    #[arg(long, value_name = "NAME")]
+    pub(crate) colormap: Option<String>,
+    /// Crop box in voxel coordinates (voxel i spans [i, i+1); 0,NX,0,NY,0,NZ is the whole volume).
+    #[arg(long, value_name = "X0,X1,Y0,Y1,Z0,Z1", allow_hyphen_values = true)]
+    pub(crate) crop: Option<String>,
+    /// Clip plane through the point PX,PY,PZ (voxel coordinates) keeping the side its normal NX,NY,NZ (volume axes)
+    /// points to; up to six.
+    #[arg(long, value_name = "PX,PY,PZ,NX,NY,NZ", allow_hyphen_values = true)]
+    pub(crate) clip: Vec<String>,
     /// A transfer function given in code (demo, bench); wins over the others.
     #[arg(skip)]
     pub(crate) tf_value: Option<TransferFunction>,
@@ -114,8 +130,21 @@ pub(crate) fn otsu(vol: &Volume) -> f32 {
     lo + (best_t as f32 + 0.5) / 256.0 * (hi - lo)
 }
 
-/// The transfer function the options ask for, or the default for the data.
+/// The transfer function the options ask for, or the default for the data,
+/// with `--tf-wl` and `--colormap` applied.
 pub(crate) fn transfer_function(vol: &Volume, a: &ViewArgs) -> Result<TransferFunction> {
+    let mut tf = base_transfer_function(vol, a)?;
+    if let Some(wl) = &a.tf_wl {
+        let v = parse_list("--tf-wl", wl, 2, 2)?;
+        tf.set_window_level(v[0], v[1]).map_err(|e| bad(format!("--tf-wl '{wl}': {e}")))?;
+    }
+    if let Some(c) = &a.colormap {
+        tf.set_colormap(c).map_err(|e| bad(format!("--colormap: {e}")))?;
+    }
+    Ok(tf)
+}
+
+fn base_transfer_function(vol: &Volume, a: &ViewArgs) -> Result<TransferFunction> {
     if let Some(tf) = &a.tf_value {
         return Ok(tf.clone());
     }
@@ -168,6 +197,37 @@ pub(crate) fn orbit(a: &ViewArgs) -> Result<Orbit> {
         }
         None => Orbit { azimuth_deg: default.0, elevation_deg: default.1, distance: 1.0 },
     })
+}
+
+/// The volume-frame point of voxel coordinates `v` (voxel i spans [i, i+1)).
+fn voxel_point(geom: &Geometry, v: [f32; 3]) -> glam::Vec3 {
+    let d = glam::Vec3::new(geom.dims[0] as f32, geom.dims[1] as f32, geom.dims[2] as f32);
+    (glam::Vec3::from_array(v) / d - 0.5) * geom.extent
+}
+
+/// The crop box and clip planes of `--crop` and `--clip`.
+pub(crate) fn clip(geom: &Geometry, a: &ViewArgs) -> Result<Clip> {
+    let mut clip = Clip::default();
+    if let Some(c) = &a.crop {
+        let v = parse_list("--crop", c, 6, 6)?;
+        for axis in 0..3 {
+            let (lo, hi) = (v[2 * axis], v[2 * axis + 1]);
+            if hi <= lo {
+                return Err(bad(format!("--crop '{c}': axis {} has an empty range {lo}…{hi}", ["x", "y", "z"][axis])));
+            }
+        }
+        clip.crop = Some((voxel_point(geom, [v[0], v[2], v[4]]), voxel_point(geom, [v[1], v[3], v[5]])));
+    }
+    if a.clip.len() > MAX_CLIP_PLANES {
+        return Err(bad(format!("--clip: {} planes given, at most {MAX_CLIP_PLANES}", a.clip.len())));
+    }
+    for c in &a.clip {
+        let v = parse_list("--clip", c, 6, 6)?;
+        let plane = ClipPlane::through(voxel_point(geom, [v[0], v[1], v[2]]), glam::Vec3::new(v[3], v[4], v[5]))
+            .ok_or_else(|| bad(format!("--clip '{c}': the normal must not be zero")))?;
+        clip.planes.push(plane);
+    }
+    Ok(clip)
 }
 
 /// Builds the ray-cast settings for `vol` rendered with geometry `geom`.
@@ -233,6 +293,8 @@ pub(crate) fn prepare(vol: &Volume, geom: Geometry, a: &ViewArgs) -> Result<Prep
             iso_color: [0.93, 0.88, 0.78],
             tf,
             lighting: Lighting::default(),
+            clip: clip(&geom, a)?,
+            sampling: Default::default(),
         },
         exact,
         preset,

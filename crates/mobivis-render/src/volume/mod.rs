@@ -1,9 +1,12 @@
 //! Volume rendering: the GPU twin of a [`Volume`](mobivis_data::Volume) and the ray caster.
 
+mod progressive;
 mod slices;
 mod texture;
 
 pub use slices::{MAX_PLANES, SLICES_WGSL, SliceRenderer, SliceVolume};
+
+pub use progressive::{ProgressiveRenderer, RefineFrame};
 
 pub use texture::{
     MosaicLayout, TextureEncoding, VolumeLayout, VolumePath, VolumeTexture, default_budget, mosaic_layers, plan,
@@ -13,10 +16,10 @@ pub use texture::{
 use bytemuck::{Pod, Zeroable};
 use mobivis_data::RaycastSettings;
 use mobivis_data::gpu_volume::TexelFormat;
-use mobivis_data::raycast::{LUT_SIZE, gradient_epsilon};
+use mobivis_data::raycast::{Backdrop, LUT_SIZE, MAX_CLIP_PLANES, gradient_epsilon};
 use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
 
-use crate::fullscreen::{fullscreen_pipeline, sampler_entry, texture_entry, uniform_entry};
+use crate::fullscreen::{fullscreen_pipeline, sampler_entry, texture_entry, texture_entry_unfilterable, uniform_entry};
 
 /// The WGSL source of the ray caster (without its volume binding, see [`raycast_wgsl`]).
 pub const RAYCAST_WGSL: &str = include_str!("raycast.wgsl");
@@ -104,6 +107,10 @@ pub(crate) struct Params {
     tc_scale: [f32; 4],
     skip: [f32; 4],
     brick: [f32; 4],
+    clip: [f32; 4],
+    crop_lo: [f32; 4],
+    crop_hi: [f32; 4],
+    planes: [[f32; 4]; MAX_CLIP_PLANES],
 }
 
 /// The fragment-shader ray caster: every mode of
@@ -116,9 +123,68 @@ pub struct VolumeRaycaster {
     texture3d: Option<(wgpu::RenderPipeline, wgpu::BindGroupLayout)>,
     mosaic: (wgpu::RenderPipeline, wgpu::BindGroupLayout),
     volume_sampler: wgpu::Sampler,
-    lut_sampler: wgpu::Sampler,
     /// A 1×1 occupancy for frames without skipping.
     no_skip: wgpu::Texture,
+    /// A 1×1 backdrop (no geometry) for frames without one.
+    no_backdrop: BackdropTexture,
+}
+
+/// Opaque geometry on the GPU for the ray caster to composite with
+/// ([`Backdrop`]): linear depth (R32F, read with `textureLoad`) and colour
+/// (RGBA8), at any resolution (read at the nearest texel).
+#[derive(Debug)]
+pub struct BackdropTexture {
+    /// Linear depth along the view direction (`f32::MAX` where nothing is).
+    pub depth: wgpu::Texture,
+    /// Colour.
+    pub color: wgpu::Texture,
+}
+
+impl BackdropTexture {
+    /// Uploads `b`; fails (not panics) on a size the device does not take or
+    /// arrays of the wrong length.
+    pub fn new(gpu: &Gpu, b: &Backdrop) -> Result<Self, GpuError> {
+        let n = b.width as usize * b.height as usize;
+        if b.depth.len() != n || b.color.len() != n || n == 0 {
+            return Err(GpuError::Unsupported(format!(
+                "a {}×{} backdrop needs {n} depths and colours, not {} and {}",
+                b.width,
+                b.height,
+                b.depth.len(),
+                b.color.len()
+            )));
+        }
+        let max = gpu.capabilities().max_texture_2d;
+        if b.width > max || b.height > max {
+            return Err(GpuError::Unsupported(format!("a {}×{} backdrop exceeds {max}²", b.width, b.height)));
+        }
+        let make = |label: &str, format| {
+            gpu.scoped(label, || {
+                gpu.device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size: wgpu::Extent3d { width: b.width, height: b.height, depth_or_array_layers: 1 },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                    view_formats: &[],
+                })
+            })
+        };
+        let depth = make("backdrop depth", wgpu::TextureFormat::R32Float)?;
+        let color = make("backdrop colour", wgpu::TextureFormat::Rgba8Unorm)?;
+        let z: Vec<f32> = b.depth.iter().map(|&z| if z.is_finite() { z } else { f32::MAX }).collect();
+        let extent = wgpu::Extent3d { width: b.width, height: b.height, depth_or_array_layers: 1 };
+        let layout = |bpp: u32| wgpu::TexelCopyBufferLayout {
+            offset: 0,
+            bytes_per_row: Some(b.width * bpp),
+            rows_per_image: None,
+        };
+        gpu.queue.write_texture(depth.as_image_copy(), bytemuck::cast_slice(&z), layout(4), extent);
+        gpu.queue.write_texture(color.as_image_copy(), bytemuck::cast_slice(&b.color), layout(4), extent);
+        Ok(BackdropTexture { depth, color })
+    }
 }
 
 /// The brick occupancy of a volume on the GPU, for empty-space skipping:
@@ -182,10 +248,10 @@ impl SkipTexture {
 }
 
 /// The transfer-function table of `settings` over the value `range`
-/// (RGBA16F, [`LUT_SIZE`] × 1).
+/// (RGBA32F, [`LUT_SIZE`] × 1, read with `textureLoad`).
 pub(crate) fn lut_texture(gpu: &Gpu, range: (f32, f32), settings: &RaycastSettings) -> Result<wgpu::Texture, GpuError> {
     let lut = settings.lut(range);
-    let texels: Vec<half::f16> = lut.iter().flatten().map(|&v| half::f16::from_f32(v)).collect();
+    let texels: Vec<f32> = lut.iter().flatten().copied().collect();
     let tex = gpu.scoped("transfer-function table", || {
         gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("transfer-function table"),
@@ -193,7 +259,7 @@ pub(crate) fn lut_texture(gpu: &Gpu, range: (f32, f32), settings: &RaycastSettin
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba16Float,
+            format: wgpu::TextureFormat::Rgba32Float,
             usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         })
@@ -201,7 +267,7 @@ pub(crate) fn lut_texture(gpu: &Gpu, range: (f32, f32), settings: &RaycastSettin
     gpu.queue.write_texture(
         tex.as_image_copy(),
         bytemuck::cast_slice(&texels),
-        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(LUT_SIZE as u32 * 8), rows_per_image: None },
+        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(LUT_SIZE as u32 * 16), rows_per_image: None },
         wgpu::Extent3d { width: LUT_SIZE as u32, height: 1, depth_or_array_layers: 1 },
     );
     Ok(tex)
@@ -233,9 +299,10 @@ fn pipeline(gpu: &Gpu, mosaic: bool) -> (wgpu::RenderPipeline, wgpu::BindGroupLa
             uniform_entry(0),
             texture_entry(1, dim),
             sampler_entry(2),
-            texture_entry(3, wgpu::TextureViewDimension::D2),
-            sampler_entry(4),
+            texture_entry_unfilterable(3, wgpu::TextureViewDimension::D2),
             texture_entry(5, wgpu::TextureViewDimension::D2),
+            texture_entry_unfilterable(7, wgpu::TextureViewDimension::D2),
+            texture_entry_unfilterable(8, wgpu::TextureViewDimension::D2),
         ],
     });
     let pl = gpu.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -256,8 +323,12 @@ impl VolumeRaycaster {
             texture3d: gpu.tier().has_3d_textures().then(|| pipeline(gpu, false)),
             mosaic: pipeline(gpu, true),
             volume_sampler: linear_sampler(gpu, "volume sampler"),
-            lut_sampler: linear_sampler(gpu, "transfer-function sampler"),
             no_skip: occupancy_texture(gpu, 1, 1).expect("a 1×1 texture"),
+            no_backdrop: BackdropTexture::new(
+                gpu,
+                &Backdrop { width: 1, height: 1, depth: vec![f32::INFINITY], color: vec![[0, 0, 0, 255]] },
+            )
+            .expect("a 1×1 backdrop"),
         })
     }
 
@@ -271,7 +342,7 @@ impl VolumeRaycaster {
         }
     }
 
-    /// Uploads the transfer-function table of `settings` for `vol` (RGBA16F,
+    /// Uploads the transfer-function table of `settings` for `vol` (RGBA32F,
     /// [`LUT_SIZE`] × 1).
     pub fn lut_texture(
         &self,
@@ -304,7 +375,30 @@ impl VolumeRaycaster {
         settings: &RaycastSettings,
         skip: Option<&SkipTexture>,
     ) -> Result<wgpu::BindGroup, GpuError> {
+        self.bind_with(gpu, vol, lut, settings, skip, None)
+    }
+
+    /// [`Self::bind_skipping`] composited with opaque geometry where
+    /// `backdrop` is given (rays stop at its depth, the volume goes over
+    /// its colour).
+    pub fn bind_with(
+        &self,
+        gpu: &Gpu,
+        vol: &VolumeTexture,
+        lut: &wgpu::Texture,
+        settings: &RaycastSettings,
+        skip: Option<&SkipTexture>,
+        backdrop: Option<&BackdropTexture>,
+    ) -> Result<wgpu::BindGroup, GpuError> {
         let mut params = params(vol, settings);
+        if backdrop.is_some() {
+            params.clip[2] = 1.0;
+        }
+        let bd = backdrop.unwrap_or(&self.no_backdrop);
+        let view = |t: &wgpu::Texture, label: &str| {
+            t.create_view(&wgpu::TextureViewDescriptor { label: Some(label), ..Default::default() })
+        };
+        let (bd_depth, bd_color) = (view(&bd.depth, "backdrop depth view"), view(&bd.color, "backdrop colour view"));
         if let Some(sk) = skip {
             let [x, y, z] = sk.bricks;
             params.skip = [x as f32, y as f32, z as f32, 1.0];
@@ -331,8 +425,9 @@ impl VolumeRaycaster {
                     wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&vol.view) },
                     wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.volume_sampler) },
                     wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&lut_view) },
-                    wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&self.lut_sampler) },
                     wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&occ_view) },
+                    wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::TextureView(&bd_depth) },
+                    wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(&bd_color) },
                 ],
             })
         })
@@ -413,6 +508,15 @@ pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
         tc_scale: [d[0] as f32 / vol.size[0] as f32, d[1] as f32 / vol.size[1] as f32, 1.0, 0.0],
         skip: [1.0, 1.0, 1.0, 0.0],
         brick: [1.0, 0.0, 0.0, 0.0],
+        clip: [
+            s.clip.planes.len().min(MAX_CLIP_PLANES) as f32,
+            if s.clip.crop.is_some() { 1.0 } else { 0.0 },
+            0.0,
+            s.sampling.offset(),
+        ],
+        crop_lo: s.clip.crop.map_or([0.0; 4], |(lo, _)| v4(lo, 0.0)),
+        crop_hi: s.clip.crop.map_or([0.0; 4], |(_, hi)| v4(hi, 0.0)),
+        planes: std::array::from_fn(|i| s.clip.planes.get(i).map_or([0.0; 4], |pl| v4(pl.normal, pl.offset))),
     }
 }
 
@@ -427,6 +531,6 @@ mod tests {
 
     #[test]
     fn params_are_std140_sized() {
-        assert_eq!(std::mem::size_of::<super::Params>(), 20 * 16);
+        assert_eq!(std::mem::size_of::<super::Params>(), (23 + super::MAX_CLIP_PLANES) * 16);
     }
 }

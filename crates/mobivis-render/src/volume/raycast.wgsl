@@ -26,15 +26,23 @@ struct Params {
     tc_scale: vec4f,   // 3D: xyz texture coordinates of the volume's far corner (padding to whole blocks)
     skip: vec4f,       // empty-space skipping: xyz bricks per axis, w 1 = on
     brick: vec4f,      // x brick side in voxels
+    clip: vec4f,       // x clip planes, y 1 = crop box, z 1 = backdrop, w this pass's sample offset (steps)
+    crop_lo: vec4f,    // xyz crop box min (volume frame)
+    crop_hi: vec4f,    // xyz crop box max
+    planes: array<vec4f, 6>, // xyz unit normal, w offset: keeps dot(n, p) >= w
 };
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(2) var volume_sampler: sampler;
 @group(0) @binding(3) var lut_tex: texture_2d<f32>;
-@group(0) @binding(4) var lut_sampler: sampler;
 // Brick occupancy (mobivis_data::bricks): texel (x, y + z · bricks.y) is 1
 // where rays must sample brick (x, y, z).
 @group(0) @binding(5) var occupancy: texture_2d<f32>;
+
+// Opaque geometry (mobivis_data::raycast::Backdrop): linear depth along
+// the view direction and colour, read at the nearest texel.
+@group(0) @binding(7) var backdrop_depth: texture_2d<f32>;
+@group(0) @binding(8) var backdrop_color: texture_2d<f32>;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4f {
@@ -74,11 +82,15 @@ fn shade(rgb: vec3f, pos: vec3f, dir: vec3f) -> vec3f {
     return rgb * (p.light.x + p.light.y * ndl) + vec3f(p.light.z * pow(ndl, p.light.w));
 }
 
+// The table is RGBA32F read with two loads and a lerp (exactly the CPU
+// twin's lut_lookup; no format conversion or filter-weight rounding).
 fn lut_at(v: f32) -> vec4f {
     let n = p.lut.x;
-    let u = clamp((v - p.value.z) * p.value.w, 0.0, 1.0);
-    let x = (u * (n - 1.0) + 0.5) / n;
-    return textureSampleLevel(lut_tex, lut_sampler, vec2f(x, 0.5), 0.0);
+    let x = clamp((v - p.value.z) * p.value.w, 0.0, 1.0) * (n - 1.0);
+    let i = min(floor(x), n - 2.0);
+    let a = textureLoad(lut_tex, vec2i(i32(i), 0), 0);
+    let b = textureLoad(lut_tex, vec2i(i32(i) + 1, 0), 0);
+    return mix(a, b, x - i);
 }
 
 fn window(v: f32) -> f32 {
@@ -120,14 +132,51 @@ fn next_sample(sk: ptr<function, Skipper>, k: u32, t: f32, origin: vec3f, dir: v
     return max(u32(max(ceil((b.x - t0) / p.forward.w - j), 0.0)), k + 1u);
 }
 
-fn safe_dir(d: vec3f) -> vec3f {
-    var r = d;
-    for (var i = 0; i < 3; i++) {
-        if (abs(r[i]) < 1e-8) {
-            r[i] = select(1e-8, -1e-8, r[i] < 0.0);
+// The kept part of [a0, b0] of the ray: inside the crop box and on the
+// kept side of every clip plane (the CPU twin is Clip::interval).
+fn clip_interval(o: vec3f, dir: vec3f, a0: f32, b0: f32) -> vec2f {
+    var a = a0;
+    var b = b0;
+    if (p.clip.y > 0.5) {
+        let d = safe_dir(dir);
+        let t1 = (p.crop_lo.xyz - o) / d;
+        let t2 = (p.crop_hi.xyz - o) / d;
+        let tn = min(t1, t2);
+        let tf = max(t1, t2);
+        a = max(a, max(max(tn.x, tn.y), tn.z));
+        b = min(b, min(min(tf.x, tf.y), tf.z));
+    }
+    let planes = u32(p.clip.x);
+    for (var i = 0u; i < planes; i++) {
+        let pl = p.planes[i];
+        let f0 = dot(pl.xyz, o) - pl.w;
+        let fd = dot(pl.xyz, dir);
+        if (abs(fd) < 1e-12) {
+            if (f0 < 0.0) {
+                b = a;
+            }
+        } else if (fd > 0.0) {
+            a = max(a, -f0 / fd);
+        } else {
+            b = min(b, -f0 / fd);
         }
     }
-    return r;
+    return vec2f(a, b);
+}
+
+// The sample indices [x, y) of the n samples t0 + (k + j) step in [a, b]
+// (the CPU twin is mobivis_data::raycast::samples_in).
+fn samples_in(t0: f32, step: f32, j: f32, n: u32, a: f32, b: f32) -> vec2u {
+    let k0 = min(max(ceil((a - t0) / step - j), 0.0), f32(n));
+    let k1 = clamp(floor((b - t0) / step - j) + 1.0, 0.0, f32(n));
+    return vec2u(u32(k0), max(u32(k1), u32(k0)));
+}
+
+// Direction components kept away from zero by 1e-8 (branchless: a
+// dynamically indexed loop costs software rasterizers a spill per lane).
+fn safe_dir(d: vec3f) -> vec3f {
+    let tiny = select(vec3f(1e-8), vec3f(-1e-8), d < vec3f(0.0));
+    return select(d, tiny, abs(d) < vec3f(1e-8));
 }
 
 @fragment
@@ -142,6 +191,18 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     } else {
         dir = normalize(p.forward.xyz + p.right.xyz * ndc.x + p.up.xyz * ndc.y);
     }
+    // Opaque geometry: its colour behind the volume, its depth ends the ray.
+    var bg = vec3f(0.0);
+    var t_geom = 3.0e38;
+    if (p.clip.z > 0.5) {
+        let bs = vec2f(textureDimensions(backdrop_depth));
+        let bt = vec2i(min(floor((pix + 0.5) * bs / size), bs - 1.0));
+        bg = textureLoad(backdrop_color, bt, 0).rgb;
+        let z = textureLoad(backdrop_depth, bt, 0).r;
+        if (z < 3.0e38) {
+            t_geom = z / max(dot(dir, p.forward.xyz), 1e-6);
+        }
+    }
     let d = safe_dir(dir);
     let t1 = (-p.half_extent.xyz - origin) / d;
     let t2 = (p.half_extent.xyz - origin) / d;
@@ -150,25 +211,28 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let t_near = max(max(tmin.x, tmin.y), tmin.z);
     let t_far = min(min(tmax.x, tmax.y), tmax.z);
     let t0 = max(t_near, 0.0);
-    let black = vec4f(0.0, 0.0, 0.0, 1.0);
+    let miss = vec4f(bg, 1.0);
     if (t_far <= t0) {
-        return black;
+        return miss;
     }
     let step = p.forward.w;
     let n = min(u32(max(floor((t_far - t0) / step + 0.5), 0.0)), p.flags.w);
     if (n == 0u) {
-        return black;
+        return miss;
     }
     var j = 0.5;
     if (p.flags.y != 0u) {
         j = f32(pcg(u32(pix.x) ^ pcg(u32(pix.y))) >> 8u) / 16777216.0;
     }
+    j = fract(j + p.clip.w);
+    let ab = clip_interval(origin, dir, t0, min(t_far, t_geom));
+    let kr = samples_in(t0, step, j, n, ab.x, ab.y);
     let mode = p.flags.x;
     if (mode == 0u) {
         var c = vec3f(0.0);
         var a = 0.0;
         var sk = Skipper(-1.0);
-        for (var k = 0u; k < n;) {
+        for (var k = kr.x; k < kr.y;) {
             let t = t0 + (f32(k) + j) * step;
             let pos = origin + dir * t;
             let kn = next_sample(&sk, k, t, origin, dir, pos, t0, j);
@@ -190,11 +254,11 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 }
             }
         }
-        return vec4f(min(c, vec3f(1.0)), 1.0);
+        return vec4f(min(c + (1.0 - a) * bg, vec3f(1.0)), 1.0);
     }
     if (mode == 4u) {
         var sk = Skipper(-1.0);
-        for (var k = 0u; k < n;) {
+        for (var k = kr.x; k < kr.y;) {
             let t = t0 + (f32(k) + j) * step;
             let kn = next_sample(&sk, k, t, origin, dir, origin + dir * t, t0, j);
             if (kn != k) {
@@ -203,7 +267,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             }
             if (value_at(origin + dir * t) >= p.window.z) {
                 var b = t;
-                if (k > 0u) {
+                if (k > kr.x) {
                     var lo = t - step;
                     for (var i = 0; i < 8; i++) {
                         let m = 0.5 * (lo + b);
@@ -219,7 +283,10 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             }
             k++;
         }
-        return black;
+        return miss;
+    }
+    if (kr.y <= kr.x) {
+        return miss;
     }
     var acc = 0.0;
     if (mode == 1u) {
@@ -227,7 +294,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     } else if (mode == 2u) {
         acc = 3.0e38;
     }
-    for (var k = 0u; k < n; k++) {
+    for (var k = kr.x; k < kr.y; k++) {
         let v = value_at(origin + dir * (t0 + (f32(k) + j) * step));
         if (mode == 1u) {
             acc = max(acc, v);
@@ -238,7 +305,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         }
     }
     if (mode == 3u) {
-        acc /= f32(n);
+        acc /= f32(kr.y - kr.x);
     }
     return vec4f(vec3f(window(acc)), 1.0);
 }

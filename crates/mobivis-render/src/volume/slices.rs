@@ -110,7 +110,6 @@ pub struct SliceRenderer {
     texture3d: Option<Pipelines>,
     mosaic: Pipelines,
     volume_sampler: wgpu::Sampler,
-    lut_sampler: wgpu::Sampler,
 }
 
 fn entry(binding: u32, visibility: wgpu::ShaderStages, ty: wgpu::BindingType) -> wgpu::BindGroupLayoutEntry {
@@ -135,6 +134,11 @@ fn pipelines(gpu: &Gpu, mosaic: bool) -> Pipelines {
         view_dimension: dim,
         multisampled: false,
     };
+    let unfilterable = |dim| wgpu::BindingType::Texture {
+        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+        view_dimension: dim,
+        multisampled: false,
+    };
     let sampler = wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering);
     let dim = if mosaic { wgpu::TextureViewDimension::D2Array } else { wgpu::TextureViewDimension::D3 };
     let frag = wgpu::ShaderStages::FRAGMENT;
@@ -144,8 +148,7 @@ fn pipelines(gpu: &Gpu, mosaic: bool) -> Pipelines {
             entry(0, both, uniform),
             entry(1, frag, tex(dim)),
             entry(2, frag, sampler),
-            entry(3, frag, tex(wgpu::TextureViewDimension::D2)),
-            entry(4, frag, sampler),
+            entry(3, frag, unfilterable(wgpu::TextureViewDimension::D2)),
             entry(6, both, uniform),
         ],
     });
@@ -272,7 +275,6 @@ impl SliceRenderer {
             texture3d: gpu.tier().has_3d_textures().then(|| pipelines(gpu, false)),
             mosaic: pipelines(gpu, true),
             volume_sampler: linear_sampler(gpu, "slice volume sampler"),
-            lut_sampler: linear_sampler(gpu, "slice transfer-function sampler"),
         })
     }
 
@@ -319,7 +321,6 @@ impl SliceRenderer {
                     wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&tex.view) },
                     wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.volume_sampler) },
                     wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&lut_view) },
-                    wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::Sampler(&self.lut_sampler) },
                     wgpu::BindGroupEntry { binding: 6, resource: slice.as_entire_binding() },
                 ],
             })
@@ -434,6 +435,8 @@ impl SliceRenderer {
             iso_color: [1.0; 3],
             tf: TransferFunction::window_ramp(tex.range.0, tex.range.1),
             lighting: Lighting::default(),
+            clip: Default::default(),
+            sampling: Default::default(),
         };
         let p = params(tex, &s);
         let v4 = |v: Vec3, w: f32| [v.x, v.y, v.z, w];

@@ -26,5 +26,7 @@ pub(crate) fn settings(vol: &Volume, mode: RenderMode, camera: Camera, size: u32
         iso_color: [0.95, 0.9, 0.8],
         tf,
         lighting: Lighting::default(),
+        clip: Default::default(),
+        sampling: Default::default(),
     }
 }
