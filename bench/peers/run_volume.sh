@@ -66,14 +66,14 @@ if ! "$PY" -c "import vtkmodules.vtkCommonCore as c, numpy, sys; sys.exit(c.vtkV
   "$PY" -m pip install --quiet "$VTK_PIN" numpy
 fi
 
-# 2a. mobivis, on GL (llvmpipe: the driver VTK uses, so the ratio is not a
+# 2a. mobivis (jitter off, as VTK's), on GL (llvmpipe: the driver VTK uses, so the ratio is not a
 #     driver comparison) and on Vulkan (lavapipe), each with and without
 #     skipping; the Vulkan run also writes the CPU reference of the first frame.
 # Same start view as vtk_volume.py: facing the patient (azimuth 0, elevation 0).
 if [[ -n "$PROTOCOL" ]]; then
-  SCENE=(--protocol "$PROTOCOL" --preset "$PRESET" --size "$SIZE" --frames "$FRAMES")
+  SCENE=(--protocol "$PROTOCOL" --preset "$PRESET" --size "$SIZE" --frames "$FRAMES" --no-jitter)
 else
-  SCENE=(--input "$INPUT" --preset "$PRESET" --size "$SIZE" --frames "$FRAMES" --warmup "$WARMUP" --camera 0,0 --compare-skip)
+  SCENE=(--input "$INPUT" --preset "$PRESET" --size "$SIZE" --frames "$FRAMES" --warmup "$WARMUP" --camera 0,0 --compare-skip --no-jitter)
 fi
 cargo build --release -q -p mobivis
 for backend in gl vulkan; do
@@ -95,7 +95,7 @@ if [[ -n "$PROTOCOL" ]]; then SRC=(--wavelet 256); else SRC=(--input "$INPUT"); 
 echo "== vtk: ${SRC[*]} ${SIZE} ${FRAMES} frames, step ${STEP} mm"
 "$PY" bench/peers/vtk_volume.py "${SRC[@]}" --size "$SIZE" --frames "$FRAMES" --warmup "$WARMUP" \
   --step-mm "$STEP" --tf "$TF" --mode composite --json "$OUT/vtk.json" --png "$OUT/vtk.png" \
-  --reference "$OUT/reference.png"
+  --reference "$OUT/reference.png" --cell-data
 
 # 3. Table, ratios, combined JSON.
 "$PY" - "$OUT/mobivis-gl.json" "$OUT/mobivis-vulkan.json" "$OUT/vtk.json" "$OUT/volume_peers.json" <<'EOF'

@@ -106,6 +106,34 @@ fn every_mode_matches_the_cpu_reference_in_perspective() {
 }
 
 #[test]
+fn cameras_inside_the_volume_and_along_every_axis_see_what_the_cpu_sees() {
+    // The ray caster rasterizes the box's back faces: from inside the box
+    // (distance 0.1 of the fitted one) they still cover every pixel, and
+    // the axis views (whose image axes are voxel axes, some of them
+    // mirrored) must cull the right faces. Against the CPU reference, which
+    // has no proxy geometry.
+    let Some(gpu) = test_gpu() else { return };
+    let Some(caster) = caster(&gpu) else { return };
+    let vol = synthetic::shepp_logan(40);
+    let orbit = Orbit { azimuth_deg: 35.0, elevation_deg: 20.0, distance: 0.1 };
+    let mut cams = vec![("inside".to_string(), Camera::orbit(vol.anatomical_axes(), vol.extent(), orbit, false, 1.0))];
+    use ViewAxis::*;
+    for v in [PosX, NegX, PosY, NegY, PosZ, NegZ] {
+        cams.push((format!("{v:?}"), Camera::axis_view(v, vol.extent(), false, 1.0)));
+    }
+    for (what, cam) in cams {
+        for mode in [RenderMode::Composite, RenderMode::Mip] {
+            let s = settings(&vol, mode, cam, 48, false);
+            for path in paths(&gpu) {
+                let name = format!("{what}-{}-{path:?}", mode.name());
+                let psnr = compare(&gpu, &caster, &name, &vol, &s, path);
+                assert!(psnr >= PSNR_MIN, "{name}: PSNR {psnr:.1} < {PSNR_MIN}");
+            }
+        }
+    }
+}
+
+#[test]
 fn every_mode_matches_orthographic_with_jitter() {
     let Some(gpu) = test_gpu() else { return };
     let Some(caster) = caster(&gpu) else { return };

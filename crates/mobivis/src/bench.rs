@@ -339,7 +339,8 @@ fn measure(
             let got = target.read(gpu)?;
             if a.compare_skip {
                 // The samples the rays take at this frame, by the CPU twin.
-                let sk = inputs.occupancy.as_deref().map(|occupancy| Skip { grid: gv.grid(vol), occupancy });
+                let occ = inputs.skip.as_ref().and(inputs.occupancy.as_deref());
+                let sk = occ.map(|occupancy| Skip { grid: gv.grid(vol), occupancy });
                 let range = gv.texture().range;
                 first_samples = Some(mobivis_bake::raycast::render_skipping(vol, &p.settings, range, sk).1);
             }
@@ -398,6 +399,7 @@ fn measure(
         "samples_per_frame": spf,
         "samples_upper_bound": samples as f64 / frames as f64,
         "skip": inputs.skip.is_some(),
+        "skip_note": inputs.skip_note,
         "occupancy_ms": inputs.occupancy_ms,
         "psnr_vs_reference": psnr.map(|v| if v.is_finite() { v } else { 99.0 }),
         "width": s.width,
@@ -420,7 +422,7 @@ fn measure(
         first,
         gpu_bytes: gv.gpu_bytes(),
         choice: gv.choice.clone(),
-        notes: gv.texture().notes.clone(),
+        notes: gv.texture().notes.iter().cloned().chain(inputs.skip_note.clone()).collect(),
         footer,
         json,
     })

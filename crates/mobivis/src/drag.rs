@@ -45,6 +45,9 @@ pub(crate) fn run(
     let mut q = QualityController::new(w, h, a.target_ms);
     let camera = |o: Orbit| Camera::orbit(vol.anatomical_axes(), geom.extent, o, a.view.ortho, aspect);
     println!("path: {}", gv.choice);
+    if let Some(n) = &inputs.skip_note {
+        println!("note: {n}");
+    }
     // Warm-up: the converged still image at the start pose, as a viewer shows
     // it before the user grabs the volume (pipelines compile; the frames seed
     // the controller's cost per pixel).

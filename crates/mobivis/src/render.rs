@@ -357,14 +357,25 @@ impl GpuVolume {
     pub(crate) fn inputs(&self, gpu: &Gpu, vol: &Volume, s: &RaycastSettings, skip: bool) -> Result<FrameInputs> {
         let tex = self.texture();
         let lut = self.caster.lut_texture(gpu, tex, s)?;
-        let mut inputs = FrameInputs { lut, skip: None, occupancy: None, occupancy_ms: None };
+        let mut inputs = FrameInputs { lut, skip: None, occupancy: None, occupancy_ms: None, skip_note: None };
         if skip && matches!(self.kind, Kind::Ray(_)) {
             let grid = self.grid(vol);
             let margin = (tex.range.1 - tex.range.0) / (1u64 << tex.encoding.bits.min(16)) as f32;
             let t = std::time::Instant::now();
             if let Some(occ) = grid.occupancy(s, tex.range, margin) {
                 inputs.occupancy_ms = Some(t.elapsed().as_secs_f64() * 1e3);
-                inputs.skip = Some(SkipTexture::new(gpu, grid, &occ)?);
+                let empty = occ.iter().filter(|&&o| o == 0).count() as f64 / occ.len().max(1) as f64;
+                if empty < MIN_EMPTY_FRACTION {
+                    // Checking bricks costs more than the few it could jump.
+                    inputs.skip_note = Some(format!(
+                        "empty-space skipping off: {:.1} % of the bricks are empty for this transfer function \
+                         (it pays from {:.0} %)",
+                        empty * 100.0,
+                        MIN_EMPTY_FRACTION * 100.0
+                    ));
+                } else {
+                    inputs.skip = Some(SkipTexture::new(gpu, grid, &occ)?);
+                }
                 inputs.occupancy = Some(occ);
             }
         }
@@ -393,11 +404,19 @@ impl GpuVolume {
         skip: bool,
     ) -> Result<(Vec<u8>, FrameStats)> {
         let inputs = self.inputs(gpu, vol, s, skip)?;
+        if let Some(n) = &inputs.skip_note {
+            println!("note: {n}");
+        }
         let target = OffscreenTarget::new(gpu, s.width, s.height, "volume frame")?;
         let stats = self.frame(gpu, &inputs, s, &target)?;
         Ok((target.read(gpu)?, stats))
     }
 }
+
+/// Below this fraction of empty bricks, empty-space skipping is left off:
+/// on the VTK wavelet (no brick empty) checking the bricks cost 60 % more
+/// per frame than sampling them (llvmpipe, 900×900).
+const MIN_EMPTY_FRACTION: f64 = 0.1;
 
 /// What a frame binds besides the volume: the transfer-function table and
 /// the brick occupancy of empty-space skipping.
@@ -407,6 +426,8 @@ pub(crate) struct FrameInputs {
     pub(crate) occupancy: Option<Vec<u8>>,
     /// Milliseconds the occupancy took to rebuild from the grid.
     pub(crate) occupancy_ms: Option<f64>,
+    /// Why skipping is off although asked for, if it is.
+    pub(crate) skip_note: Option<String>,
 }
 
 /// Formats frame costs: `raycast 12.3 ms GPU (frame 15.0 ms wall), 3.1e7 samples`.

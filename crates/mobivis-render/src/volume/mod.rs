@@ -28,7 +28,11 @@ pub const RAYCAST_WGSL: &str = include_str!("raycast.wgsl");
 const SAMPLE_3D: &str = "@group(0) @binding(1) var volume: texture_3d<f32>;
 
 fn sample_tc(tc: vec3f) -> f32 {
-    return dot(textureSampleLevel(volume, volume_sampler, tc * p.tc_scale.xyz, 0.0), p.channels);
+    let s = textureSampleLevel(volume, volume_sampler, tc * p.tc_scale.xyz, 0.0);
+    if (RGB) {
+        return dot(s, p.channels);
+    }
+    return s.r;
 }
 ";
 
@@ -72,16 +76,86 @@ fn sample_tc(tc: vec3f) -> f32 {
         }
         return mix(v0, v1, z - z0);
     }
-    return mix(dot(tile_texel(tc.xy, s0), p.channels), dot(tile_texel(tc.xy, s1), p.channels), z - z0);
+    if (RGB) {
+        return mix(dot(tile_texel(tc.xy, s0), p.channels), dot(tile_texel(tc.xy, s1), p.channels), z - z0);
+    }
+    return mix(tile_texel(tc.xy, s0).r, tile_texel(tc.xy, s1).r, z - z0);
 }
 ";
 
-/// The ray caster's WGSL for the 3D-texture path or the mosaic path.
+/// The ray caster's WGSL for the 3D-texture path or the mosaic path, in
+/// composite with shading, skipping, clipping and a backdrop compiled in
+/// (what the slice passes append to: they use its functions).
 pub fn raycast_wgsl(mosaic: bool) -> String {
-    let sample = if mosaic { SAMPLE_MOSAIC } else { SAMPLE_3D };
+    raycast_wgsl_variant(Variant { mosaic, mode: 0, shade: true, skip: true, clip: true, backdrop: true, rgb: true })
+}
+
+/// A specialization of the ray caster, its choices compiled in as WGSL
+/// constants (`MODE`, `SHADE`, `SKIP`, `CLIP`, `BACKDROP`, `RGB`): software
+/// rasterizers run a branch's body for every lane even when a uniform says
+/// none takes it, so a composite loop carrying unused gradient shading cost
+/// 2.5× (measured on llvmpipe). Pipelines are made per variant on first use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Variant {
+    /// The mosaic path (else the 3D texture).
+    pub mosaic: bool,
+    /// The mode ([`mobivis_data::RenderMode::index`]).
+    pub mode: u32,
+    /// Composite shades with the gradient.
+    pub shade: bool,
+    /// Rays read the brick occupancy to jump empty bricks.
+    pub skip: bool,
+    /// A crop box or clip planes.
+    pub clip: bool,
+    /// Opaque geometry to stop at and composite over.
+    pub backdrop: bool,
+    /// The texels are RGB blocks (BC1, ETC2) whose channels' mean is the value.
+    pub rgb: bool,
+}
+
+impl Variant {
+    /// The variant a frame of `settings` on a volume of `layout` takes.
+    pub fn of(vol: &VolumeTexture, settings: &RaycastSettings, skip: bool, backdrop: bool) -> Self {
+        Variant {
+            mosaic: matches!(vol.layout, VolumeLayout::Mosaic(_)),
+            rgb: matches!(vol.texel_format, TexelFormat::Block(c) if c.is_rgb()),
+            mode: settings.mode.index(),
+            shade: settings.tf.shade && settings.mode == mobivis_data::RenderMode::Composite,
+            skip: skip && matches!(settings.mode, mobivis_data::RenderMode::Composite | mobivis_data::RenderMode::Iso),
+            clip: !settings.clip.is_none(),
+            backdrop,
+        }
+    }
+}
+
+/// The WGSL of one [`Variant`].
+pub fn raycast_wgsl_variant(v: Variant) -> String {
+    let sample = if v.mosaic { SAMPLE_MOSAIC } else { SAMPLE_3D };
     // The sampling functions read the uniform, so they follow its declaration.
     let at = RAYCAST_WGSL.find("@group(0) @binding(2)").unwrap_or(0);
-    format!("{}{sample}\n{}", &RAYCAST_WGSL[..at], &RAYCAST_WGSL[at..])
+    format!(
+        "const MODE: u32 = {}u;\nconst SHADE: bool = {};\nconst SKIP: bool = {};\nconst CLIP: bool = {};\n\
+         const BACKDROP: bool = {};\nconst RGB: bool = {};\n{}{sample}\n{}",
+        v.mode,
+        v.shade,
+        v.skip,
+        v.clip,
+        v.backdrop,
+        v.rgb,
+        &RAYCAST_WGSL[..at],
+        &RAYCAST_WGSL[at..]
+    )
+}
+
+/// A ray-cast frame's bind group and the pipeline of its [`Variant`]
+/// ([`VolumeRaycaster::bind_with`]), for [`VolumeRaycaster::record`].
+#[derive(Debug, Clone)]
+pub struct RaycastBind {
+    /// The bind group.
+    pub group: wgpu::BindGroup,
+    /// The specialization taken.
+    pub variant: Variant,
+    pipeline: wgpu::RenderPipeline,
 }
 
 #[repr(C)]
@@ -119,9 +193,11 @@ pub(crate) struct Params {
 /// a [`VolumeTexture`], a transfer-function table and the settings.
 #[derive(Debug)]
 pub struct VolumeRaycaster {
-    /// The 3D-texture pipeline and its layout (none without 3D textures).
-    texture3d: Option<(wgpu::RenderPipeline, wgpu::BindGroupLayout)>,
-    mosaic: (wgpu::RenderPipeline, wgpu::BindGroupLayout),
+    /// The 3D-texture bind group layout (none without 3D textures).
+    texture3d: Option<wgpu::BindGroupLayout>,
+    mosaic: wgpu::BindGroupLayout,
+    /// The pipelines of the variants used so far (made on first use).
+    pipelines: std::sync::Mutex<std::collections::HashMap<Variant, wgpu::RenderPipeline>>,
     volume_sampler: wgpu::Sampler,
     /// A 1×1 occupancy for frames without skipping.
     no_skip: wgpu::Texture,
@@ -286,17 +362,14 @@ pub(crate) fn linear_sampler(gpu: &Gpu, label: &str) -> wgpu::Sampler {
     })
 }
 
-fn pipeline(gpu: &Gpu, mosaic: bool) -> (wgpu::RenderPipeline, wgpu::BindGroupLayout) {
+fn bind_layout(gpu: &Gpu, mosaic: bool) -> wgpu::BindGroupLayout {
     let what = if mosaic { "mosaic" } else { "3D texture" };
-    let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some(&format!("raycast.wgsl ({what})")),
-        source: wgpu::ShaderSource::Wgsl(raycast_wgsl(mosaic).into()),
-    });
     let dim = if mosaic { wgpu::TextureViewDimension::D2Array } else { wgpu::TextureViewDimension::D3 };
-    let layout = gpu.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+    gpu.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some(&format!("volume ray-cast bindings ({what})")),
         entries: &[
-            uniform_entry(0),
+            // The vertex stage projects the box with the camera.
+            wgpu::BindGroupLayoutEntry { visibility: wgpu::ShaderStages::VERTEX_FRAGMENT, ..uniform_entry(0) },
             texture_entry(1, dim),
             sampler_entry(2),
             texture_entry_unfilterable(3, wgpu::TextureViewDimension::D2),
@@ -304,24 +377,73 @@ fn pipeline(gpu: &Gpu, mosaic: bool) -> (wgpu::RenderPipeline, wgpu::BindGroupLa
             texture_entry_unfilterable(7, wgpu::TextureViewDimension::D2),
             texture_entry_unfilterable(8, wgpu::TextureViewDimension::D2),
         ],
+    })
+}
+
+fn pipeline(gpu: &Gpu, v: Variant, layout: &wgpu::BindGroupLayout) -> wgpu::RenderPipeline {
+    let what = format!(
+        "{}, mode {}{}{}{}{}",
+        if v.mosaic { "mosaic" } else { "3D texture" },
+        v.mode,
+        if v.shade { ", shaded" } else { "" },
+        if v.skip { ", skipping" } else { "" },
+        if v.clip { ", clipped" } else { "" },
+        if v.backdrop { ", backdrop" } else { "" }
+    );
+    let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(&format!("raycast.wgsl ({what})")),
+        source: wgpu::ShaderSource::Wgsl(raycast_wgsl_variant(v).into()),
     });
     let pl = gpu.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some(&format!("volume ray-cast layout ({what})")),
-        bind_group_layouts: &[Some(&layout)],
+        bind_group_layouts: &[Some(layout)],
         immediate_size: 0,
     });
     let label = format!("volume ray-cast pipeline ({what})");
-    let p = fullscreen_pipeline(&gpu.device, &label, &pl, &module, "fs_main", &[OffscreenTarget::FORMAT]);
-    (p, layout)
+    if v.backdrop {
+        // The backdrop shows wherever rays miss the box: every pixel.
+        return fullscreen_pipeline(&gpu.device, &label, &pl, &module, "fs_main", &[OffscreenTarget::FORMAT]);
+    }
+    // Else the box's back faces: only pixels whose rays meet the box.
+    gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(&label),
+        layout: Some(&pl),
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_box"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: wgpu::PrimitiveState {
+            front_face: wgpu::FrontFace::Ccw,
+            cull_mode: Some(wgpu::Face::Front),
+            ..Default::default()
+        },
+        depth_stencil: None,
+        multisample: wgpu::MultisampleState::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState {
+                format: OffscreenTarget::FORMAT,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
 }
 
 impl VolumeRaycaster {
     /// Builds the pipelines (the 3D-texture one where the tier has 3D
     /// textures); fails (not panics) on a validation error.
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
-        gpu.scoped("volume ray-cast pipelines", || VolumeRaycaster {
-            texture3d: gpu.tier().has_3d_textures().then(|| pipeline(gpu, false)),
-            mosaic: pipeline(gpu, true),
+        gpu.scoped("volume ray-cast layouts", || VolumeRaycaster {
+            texture3d: gpu.tier().has_3d_textures().then(|| bind_layout(gpu, false)),
+            mosaic: bind_layout(gpu, true),
+            pipelines: Default::default(),
             volume_sampler: linear_sampler(gpu, "volume sampler"),
             no_skip: occupancy_texture(gpu, 1, 1).expect("a 1×1 texture"),
             no_backdrop: BackdropTexture::new(
@@ -332,8 +454,24 @@ impl VolumeRaycaster {
         })
     }
 
-    /// The pipeline and bind group layout for `vol`'s layout.
-    fn for_volume(&self, vol: &VolumeTexture) -> Result<&(wgpu::RenderPipeline, wgpu::BindGroupLayout), GpuError> {
+    /// The pipeline of variant `v` (made, checked, on first use).
+    fn pipeline(
+        &self,
+        gpu: &Gpu,
+        v: Variant,
+        layout: &wgpu::BindGroupLayout,
+    ) -> Result<wgpu::RenderPipeline, GpuError> {
+        let mut map = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(p) = map.get(&v) {
+            return Ok(p.clone());
+        }
+        let p = gpu.scoped("volume ray-cast pipeline", || pipeline(gpu, v, layout))?;
+        map.insert(v, p.clone());
+        Ok(p)
+    }
+
+    /// The bind group layout for `vol`'s layout.
+    fn for_volume(&self, vol: &VolumeTexture) -> Result<&wgpu::BindGroupLayout, GpuError> {
         match vol.layout {
             VolumeLayout::Mosaic(_) => Ok(&self.mosaic),
             VolumeLayout::Texture3d => self.texture3d.as_ref().ok_or_else(|| {
@@ -361,7 +499,7 @@ impl VolumeRaycaster {
         vol: &VolumeTexture,
         lut: &wgpu::Texture,
         settings: &RaycastSettings,
-    ) -> Result<wgpu::BindGroup, GpuError> {
+    ) -> Result<RaycastBind, GpuError> {
         self.bind_skipping(gpu, vol, lut, settings, None)
     }
 
@@ -374,7 +512,7 @@ impl VolumeRaycaster {
         lut: &wgpu::Texture,
         settings: &RaycastSettings,
         skip: Option<&SkipTexture>,
-    ) -> Result<wgpu::BindGroup, GpuError> {
+    ) -> Result<RaycastBind, GpuError> {
         self.bind_with(gpu, vol, lut, settings, skip, None)
     }
 
@@ -389,7 +527,7 @@ impl VolumeRaycaster {
         settings: &RaycastSettings,
         skip: Option<&SkipTexture>,
         backdrop: Option<&BackdropTexture>,
-    ) -> Result<wgpu::BindGroup, GpuError> {
+    ) -> Result<RaycastBind, GpuError> {
         let mut params = params(vol, settings);
         if backdrop.is_some() {
             params.clip[2] = 1.0;
@@ -407,10 +545,12 @@ impl VolumeRaycaster {
         let occ_view = skip
             .map_or(&self.no_skip, |s| &s.texture)
             .create_view(&wgpu::TextureViewDescriptor { label: Some("brick occupancy view"), ..Default::default() });
-        let (_, layout) = self.for_volume(vol)?;
+        let layout = self.for_volume(vol)?;
+        let variant = Variant::of(vol, settings, skip.is_some(), backdrop.is_some());
+        let pipeline = self.pipeline(gpu, variant, layout)?;
         let lut_view = lut
             .create_view(&wgpu::TextureViewDescriptor { label: Some("transfer-function view"), ..Default::default() });
-        gpu.scoped("volume ray-cast bind group", || {
+        let group = gpu.scoped("volume ray-cast bind group", || {
             use wgpu::util::DeviceExt;
             let buffer = gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("volume ray-cast params"),
@@ -430,7 +570,8 @@ impl VolumeRaycaster {
                     wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(&bd_color) },
                 ],
             })
-        })
+        })?;
+        Ok(RaycastBind { group, variant, pipeline })
     }
 
     /// Records the ray-cast pass of `vol` (bound by [`Self::bind`]) into
@@ -440,10 +581,12 @@ impl VolumeRaycaster {
         enc: &mut wgpu::CommandEncoder,
         target: &OffscreenTarget,
         vol: &VolumeTexture,
-        bind: &wgpu::BindGroup,
+        bind: &RaycastBind,
         timer: &mut GpuTimer,
     ) -> Result<(), GpuError> {
-        let (pipeline, _) = self.for_volume(vol)?;
+        if bind.variant.mosaic != matches!(vol.layout, VolumeLayout::Mosaic(_)) {
+            return Err(GpuError::Unsupported("the bind group was made for another volume layout".into()));
+        }
         let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("volume ray cast"),
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -457,9 +600,10 @@ impl VolumeRaycaster {
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, bind, &[]);
-        pass.draw(0..3, 0..1);
+        pass.set_pipeline(&bind.pipeline);
+        pass.set_bind_group(0, &bind.group, &[]);
+        // A fullscreen triangle with a backdrop, else the box's 12 triangles.
+        pass.draw(if bind.variant.backdrop { 0..3 } else { 0..36 }, 0..1);
         Ok(())
     }
 }
@@ -487,7 +631,7 @@ pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
         light: [s.lighting.ambient, s.lighting.diffuse, s.lighting.specular, s.lighting.shininess],
         iso_color: [s.iso_color[0], s.iso_color[1], s.iso_color[2], 1.0],
         flags: [s.mode.index(), s.jitter as u32, s.tf.shade as u32, max_samples],
-        lut: [LUT_SIZE as f32, 0.0, 0.0, 0.0],
+        lut: [LUT_SIZE as f32, if rp.right.cross(rp.up).dot(rp.forward) > 0.0 { 1.0 } else { 0.0 }, 0.0, 0.0],
         mosaic: match vol.layout {
             VolumeLayout::Mosaic(m) => {
                 let (tw, th) = m.tile();
@@ -525,7 +669,13 @@ mod tests {
     #[test]
     fn raycast_shader_validates_with_naga() {
         for mosaic in [false, true] {
-            crate::validate_wgsl(&super::raycast_wgsl(mosaic), if mosaic { "mosaic" } else { "3d" });
+            for mode in 0..5 {
+                for k in 0..32u32 {
+                    let (shade, skip, clip, backdrop) = (k & 1 != 0, k & 2 != 0, k & 4 != 0, k & 8 != 0);
+                    let v = super::Variant { mosaic, mode, shade, skip, clip, backdrop, rgb: k & 16 != 0 };
+                    crate::validate_wgsl(&super::raycast_wgsl_variant(v), &format!("{v:?}"));
+                }
+            }
         }
     }
 

@@ -1,4 +1,10 @@
-// GPU ray casting: one fullscreen triangle, one ray per fragment. The math
+// GPU ray casting: one fullscreen triangle, one ray per fragment. Prepended
+// too, the pipeline's variant as constants: `MODE` (RenderMode::index),
+// `SHADE` (composite shades with the gradient), `SKIP` (rays read the brick
+// occupancy), `CLIP` (a crop box or planes), `BACKDROP` (opaque geometry),
+// `RGB` (RGB block texels: the value is the channels' mean).
+// Software rasterizers run a branch's body for every lane when a uniform
+// says no lane takes it, so what a frame does not use is compiled out. The math
 // is documented in mobivis_data::raycast and mirrored by the CPU reference
 // (mobivis-bake/src/raycast.rs); keep the two in step. Prepended: the
 // volume binding (1) and `sample_tc(tc) -> f32`, the trilinear texel value
@@ -19,7 +25,7 @@ struct Params {
     light: vec4f,      // ambient, diffuse, specular, shininess
     iso_color: vec4f,  // rgb
     flags: vec4u,      // x mode, y jitter, z shade, w max samples
-    lut: vec4f,        // x LUT size
+    lut: vec4f,        // x LUT size, y 1 = the camera's (right, up, forward) is mirrored (box winding)
     mosaic: vec4f,     // mosaic: x tiles per row, y tiles per page, zw tile stride (texels)
     mosaic_page: vec4f,// mosaic: x page width, y page height, z slices, w slices per tile (1, or 4 in RGBA)
     channels: vec4f,   // weights of the texel's channels (R; or the mean of RGB for BC1 / ETC2)
@@ -48,6 +54,45 @@ struct Params {
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4f {
     let uv = vec2f(f32((i << 1u) & 2u), f32(i & 2u));
     return vec4f(uv * 2.0 - 1.0, 0.0, 1.0);
+}
+
+// The camera of the ray caster as a projection: a point at d from the eye
+// is at ndc (d·right / |right|², d·up / |up|²), divided by d·forward in
+// perspective — the pixel whose ray passes through it.
+fn project(pos: vec3f) -> vec4f {
+    let d = pos - p.eye.xyz;
+    let x = dot(d, p.right.xyz) / dot(p.right.xyz, p.right.xyz);
+    let y = dot(d, p.up.xyz) / dot(p.up.xyz, p.up.xyz);
+    var w = 1.0;
+    if (p.eye.w < 0.5) {
+        w = dot(d, p.forward.xyz);
+    }
+    return vec4f(x, y, 0.5 * w, w);
+}
+
+// The box's 12 triangles, corner c at (bit 0: x, bit 1: y, bit 2: z) of
+// ±half extent, counter-clockwise seen from outside.
+const BOX: array<u32, 36> = array<u32, 36>(
+    0u, 2u, 3u, 0u, 3u, 1u, // -z
+    4u, 5u, 7u, 4u, 7u, 6u, // +z
+    0u, 4u, 6u, 0u, 6u, 2u, // -x
+    1u, 3u, 7u, 1u, 7u, 5u, // +x
+    0u, 1u, 5u, 0u, 5u, 4u, // -y
+    2u, 6u, 7u, 2u, 7u, 3u, // +y
+);
+
+// Proxy geometry: the box's back faces (the pipeline culls front faces), so
+// only pixels whose rays meet the box run the fragment shader — from outside
+// the box or inside it. Mirrored cameras swap each triangle's winding.
+@vertex
+fn vs_box(@builtin(vertex_index) i: u32) -> @builtin(position) vec4f {
+    var k = i % 3u;
+    if (p.lut.y > 0.5 && k != 0u) {
+        k = 3u - k;
+    }
+    let c = BOX[i - i % 3u + k];
+    let corner = vec3f(f32(c & 1u), f32((c >> 1u) & 1u), f32((c >> 2u) & 1u)) * 2.0 - 1.0;
+    return project(corner * p.half_extent.xyz);
 }
 
 fn pcg(v: u32) -> u32 {
@@ -121,7 +166,7 @@ struct Skipper {
 // The next sample index for sample k at t (`pos`): k itself when it must be
 // taken, else the first index past the empty brick holding it.
 fn next_sample(sk: ptr<function, Skipper>, k: u32, t: f32, origin: vec3f, dir: vec3f, pos: vec3f, t0: f32, j: f32) -> u32 {
-    if (p.skip.w < 0.5 || t < (*sk).recheck) {
+    if (!SKIP || p.skip.w < 0.5 || t < (*sk).recheck) {
         return k;
     }
     let b = brick_at(origin, dir, pos);
@@ -137,6 +182,9 @@ fn next_sample(sk: ptr<function, Skipper>, k: u32, t: f32, origin: vec3f, dir: v
 fn clip_interval(o: vec3f, dir: vec3f, a0: f32, b0: f32) -> vec2f {
     var a = a0;
     var b = b0;
+    if (!CLIP) {
+        return vec2f(a, b);
+    }
     if (p.clip.y > 0.5) {
         let d = safe_dir(dir);
         let t1 = (p.crop_lo.xyz - o) / d;
@@ -194,7 +242,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     // Opaque geometry: its colour behind the volume, its depth ends the ray.
     var bg = vec3f(0.0);
     var t_geom = 3.0e38;
-    if (p.clip.z > 0.5) {
+    if (BACKDROP) {
         let bs = vec2f(textureDimensions(backdrop_depth));
         let bt = vec2i(min(floor((pix + 0.5) * bs / size), bs - 1.0));
         bg = textureLoad(backdrop_color, bt, 0).rgb;
@@ -227,11 +275,14 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     j = fract(j + p.clip.w);
     let ab = clip_interval(origin, dir, t0, min(t_far, t_geom));
     let kr = samples_in(t0, step, j, n, ab.x, ab.y);
-    let mode = p.flags.x;
+    let mode = MODE;
     if (mode == 0u) {
         var c = vec3f(0.0);
         var a = 0.0;
         var sk = Skipper(-1.0);
+        // Texture coordinates along the ray, tc(t) = tc0 + tcd · t.
+        let tc0 = origin * p.inv_extent.xyz + 0.5;
+        let tcd = dir * p.inv_extent.xyz;
         for (var k = kr.x; k < kr.y;) {
             let t = t0 + (f32(k) + j) * step;
             let pos = origin + dir * t;
@@ -241,10 +292,10 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 continue;
             }
             k++;
-            let e = lut_at(value_at(pos));
+            let e = lut_at(sample_tc(tc0 + tcd * t) * p.value.x + p.value.y);
             if (e.a > 0.0) {
                 var rgb = e.rgb;
-                if (p.flags.z != 0u) {
+                if (SHADE) {
                     rgb = shade(rgb, pos, dir);
                 }
                 c += (1.0 - a) * e.a * rgb;

@@ -18,20 +18,11 @@ struct SliceOut {
     @location(0) pos: vec3f,
 };
 
-// The camera of the ray caster as a projection: a point at d from the eye
-// is at ndc (d·right / |right|², d·up / |up|²), divided by d·forward in
-// perspective — the pixel whose ray passes through it.
+// A slice vertex through the ray caster's camera (`project`, raycast.wgsl).
 @vertex
 fn vs_slice(@location(0) pos: vec3f) -> SliceOut {
-    let d = pos - p.eye.xyz;
-    let x = dot(d, p.right.xyz) / dot(p.right.xyz, p.right.xyz);
-    let y = dot(d, p.up.xyz) / dot(p.up.xyz, p.up.xyz);
-    var w = 1.0;
-    if (p.eye.w < 0.5) {
-        w = dot(d, p.forward.xyz);
-    }
     var o: SliceOut;
-    o.clip = vec4f(x, y, 0.5 * w, w);
+    o.clip = project(pos);
     o.pos = pos;
     return o;
 }
