@@ -78,12 +78,12 @@ pub fn count_samples(extent: glam::Vec3, s: &RaycastSettings) -> u64 {
 }
 
 /// Renders one volume frame into `target` and waits for it; returns its cost.
-/// `lut` is the transfer-function table ([`VolumeRaycaster::lut_texture`]).
+/// `lut` is the transfer-function table ([`VolumeRaycaster::lut_table`]).
 pub fn render_volume_frame(
     gpu: &Gpu,
     caster: &VolumeRaycaster,
     vol: &VolumeTexture,
-    lut: &wgpu::Texture,
+    lut: &wgpu::Buffer,
     settings: &RaycastSettings,
     target: &OffscreenTarget,
 ) -> Result<FrameStats, GpuError> {
@@ -98,7 +98,7 @@ pub fn render_volume_frame_skipping(
     gpu: &Gpu,
     caster: &VolumeRaycaster,
     vol: &VolumeTexture,
-    lut: &wgpu::Texture,
+    lut: &wgpu::Buffer,
     settings: &RaycastSettings,
     skip: Option<&crate::volume::SkipTexture>,
     target: &OffscreenTarget,
@@ -111,8 +111,8 @@ pub fn render_volume_frame_skipping(
 pub struct VolumeInputs<'a> {
     /// The volume.
     pub vol: &'a VolumeTexture,
-    /// Its transfer-function table ([`VolumeRaycaster::lut_texture`]).
-    pub lut: &'a wgpu::Texture,
+    /// Its transfer-function table ([`VolumeRaycaster::lut_table`]).
+    pub lut: &'a wgpu::Buffer,
     /// Empty-space skipping, where on.
     pub skip: Option<&'a crate::volume::SkipTexture>,
     /// Opaque geometry to composite with, where there is some.

@@ -33,7 +33,7 @@ fn gpu_frame(
     s: &RaycastSettings,
     backdrop: Option<&BackdropTexture>,
 ) -> Vec<u8> {
-    let lut = c.lut_texture(gpu, tex, s).unwrap();
+    let lut = c.lut_table(gpu, tex, s).unwrap();
     let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
     let inputs = VolumeInputs { vol: tex, lut: &lut, skip: None, backdrop };
     render_volume_frame_with(gpu, c, &inputs, s, &target).unwrap();

@@ -29,7 +29,7 @@ fn save(name: &str, w: u32, h: u32, rgba: &[u8]) {
 /// Renders `vol` along `path` with `s`.
 fn render(gpu: &Gpu, caster: &VolumeRaycaster, vol: &Volume, s: &RaycastSettings, path: VolumePath) -> Vec<u8> {
     let tex = VolumeTexture::upload_path(gpu, vol, path).unwrap();
-    let lut = caster.lut_texture(gpu, &tex, s).unwrap();
+    let lut = caster.lut_table(gpu, &tex, s).unwrap();
     let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
     render_volume_frame(gpu, caster, &tex, &lut, s, &target).unwrap();
     target.read(gpu).unwrap()

@@ -31,7 +31,7 @@ fn frame(
     s: &mobivis_data::RaycastSettings,
     skip: Option<&SkipTexture>,
 ) -> Vec<u8> {
-    let lut = c.lut_texture(gpu, tex, s).unwrap();
+    let lut = c.lut_table(gpu, tex, s).unwrap();
     let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
     render_volume_frame_skipping(gpu, c, tex, &lut, s, skip, &target).unwrap();
     target.read(gpu).unwrap()

@@ -356,7 +356,7 @@ impl GpuVolume {
     /// rebuild a transfer-function edit costs).
     pub(crate) fn inputs(&self, gpu: &Gpu, vol: &Volume, s: &RaycastSettings, skip: bool) -> Result<FrameInputs> {
         let tex = self.texture();
-        let lut = self.caster.lut_texture(gpu, tex, s)?;
+        let lut = self.caster.lut_table(gpu, tex, s)?;
         let mut inputs = FrameInputs { lut, skip: None, occupancy: None, occupancy_ms: None, skip_note: None };
         if skip && matches!(self.kind, Kind::Ray(_)) {
             let grid = self.grid(vol);
@@ -421,7 +421,7 @@ const MIN_EMPTY_FRACTION: f64 = 0.1;
 /// What a frame binds besides the volume: the transfer-function table and
 /// the brick occupancy of empty-space skipping.
 pub(crate) struct FrameInputs {
-    pub(crate) lut: mobivis_gpu::wgpu::Texture,
+    pub(crate) lut: mobivis_gpu::wgpu::Buffer,
     pub(crate) skip: Option<SkipTexture>,
     pub(crate) occupancy: Option<Vec<u8>>,
     /// Milliseconds the occupancy took to rebuild from the grid.

@@ -40,7 +40,8 @@ struct Params {
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(2) var volume_sampler: sampler;
-@group(0) @binding(3) var lut_tex: texture_2d<f32>;
+// The transfer-function table, LUT_SIZE RGBA entries (mod.rs: lut_table).
+@group(0) @binding(3) var<uniform> lut_table: array<vec4f, 1024>;
 // Brick occupancy (mobivis_data::bricks): texel (x, y + z · bricks.y) is 1
 // where rays must sample brick (x, y, z).
 @group(0) @binding(5) var occupancy: texture_2d<f32>;
@@ -127,14 +128,14 @@ fn shade(rgb: vec3f, pos: vec3f, dir: vec3f) -> vec3f {
     return rgb * (p.light.x + p.light.y * ndl) + vec3f(p.light.z * pow(ndl, p.light.w));
 }
 
-// The table is RGBA32F read with two loads and a lerp (exactly the CPU
-// twin's lut_lookup; no format conversion or filter-weight rounding).
+// Two table entries and a lerp: exactly the CPU twin's lut_lookup (no
+// format conversion or filter-weight rounding).
 fn lut_at(v: f32) -> vec4f {
     let n = p.lut.x;
     let x = clamp((v - p.value.z) * p.value.w, 0.0, 1.0) * (n - 1.0);
     let i = min(floor(x), n - 2.0);
-    let a = textureLoad(lut_tex, vec2i(i32(i), 0), 0);
-    let b = textureLoad(lut_tex, vec2i(i32(i) + 1, 0), 0);
+    let a = lut_table[u32(i)];
+    let b = lut_table[u32(i) + 1u];
     return mix(a, b, x - i);
 }
 
@@ -293,11 +294,16 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             }
             k++;
             let e = lut_at(sample_tc(tc0 + tcd * t) * p.value.x + p.value.y);
-            if (e.a > 0.0) {
-                var rgb = e.rgb;
-                if (SHADE) {
-                    rgb = shade(rgb, pos, dir);
+            if (!SHADE) {
+                // Branchless: a transparent sample adds nothing.
+                let w = (1.0 - a) * e.a;
+                c += w * e.rgb;
+                a += w;
+                if (a >= 0.99) {
+                    break;
                 }
+            } else if (e.a > 0.0) {
+                let rgb = shade(e.rgb, pos, dir);
                 c += (1.0 - a) * e.a * rgb;
                 a += (1.0 - a) * e.a;
                 if (a >= 0.99) {

@@ -21,7 +21,7 @@ use mobivis_data::slices::{MprPlane, SlicePolygon, axis_stack, dominant_axis, vi
 use mobivis_data::{Lighting, RaycastSettings, RenderMode, TransferFunction, Volume};
 use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
 
-use super::{Params, VolumeLayout, VolumeTexture, linear_sampler, lut_texture, params, raycast_wgsl};
+use super::{Params, VolumeLayout, VolumeTexture, linear_sampler, lut_table, params, raycast_wgsl};
 use crate::frame::FrameStats;
 
 /// The WGSL of the slice and MPR passes (appended to [`raycast_wgsl`]).
@@ -134,11 +134,6 @@ fn pipelines(gpu: &Gpu, mosaic: bool) -> Pipelines {
         view_dimension: dim,
         multisampled: false,
     };
-    let unfilterable = |dim| wgpu::BindingType::Texture {
-        sample_type: wgpu::TextureSampleType::Float { filterable: false },
-        view_dimension: dim,
-        multisampled: false,
-    };
     let sampler = wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering);
     let dim = if mosaic { wgpu::TextureViewDimension::D2Array } else { wgpu::TextureViewDimension::D3 };
     let frag = wgpu::ShaderStages::FRAGMENT;
@@ -148,7 +143,7 @@ fn pipelines(gpu: &Gpu, mosaic: bool) -> Pipelines {
             entry(0, both, uniform),
             entry(1, frag, tex(dim)),
             entry(2, frag, sampler),
-            entry(3, frag, unfilterable(wgpu::TextureViewDimension::D2)),
+            entry(3, frag, uniform),
             entry(6, both, uniform),
         ],
     });
@@ -292,16 +287,12 @@ impl SliceRenderer {
         &self,
         gpu: &Gpu,
         tex: &VolumeTexture,
-        lut: &wgpu::Texture,
+        lut: &wgpu::Buffer,
         p: &Params,
         sp: &SliceParams,
     ) -> Result<(wgpu::BindGroup, &Pipelines), GpuError> {
         use wgpu::util::DeviceExt;
         let pipes = self.for_texture(tex)?;
-        let lut_view = lut.create_view(&wgpu::TextureViewDescriptor {
-            label: Some("slice transfer-function view"),
-            ..Default::default()
-        });
         let bind = gpu.scoped("slice bind group", || {
             let params = gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("slice ray params"),
@@ -320,7 +311,7 @@ impl SliceRenderer {
                     wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&tex.view) },
                     wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.volume_sampler) },
-                    wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&lut_view) },
+                    wgpu::BindGroupEntry { binding: 3, resource: lut.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 6, resource: slice.as_entire_binding() },
                 ],
             })
@@ -372,7 +363,7 @@ impl SliceRenderer {
             mpr_right: [0.0; 4],
             mpr_up: [0.0; 4],
         };
-        let lut = lut_texture(gpu, tex.range, s)?;
+        let lut = lut_table(gpu, tex.range, s)?;
         let (bind, pipes) = self.bind(gpu, tex, &lut, &p, &sp)?;
         let tris: Vec<[f32; 3]> = polys.iter().flat_map(|q| q.triangles()).flatten().map(|v| v.to_array()).collect();
         use wgpu::util::DeviceExt;
@@ -447,7 +438,7 @@ impl SliceRenderer {
             mpr_right: v4(plane.right, plane.width as f32),
             mpr_up: v4(plane.up, plane.height as f32),
         };
-        let lut = lut_texture(gpu, tex.range, &s)?;
+        let lut = lut_table(gpu, tex.range, &s)?;
         let (bind, pipes) = self.bind(gpu, tex, &lut, &p, &sp)?;
         let (passes, wall_ms) = one_pass(gpu, target, "MPR plane", "mpr", |pass| {
             pass.set_pipeline(&pipes.mpr);
