@@ -44,6 +44,8 @@ struct Ctx<'a> {
     grad_eps: f32,
     skip: Option<Skip<'a>>,
     backdrop: Option<&'a Backdrop>,
+    /// The gradient-opacity table and its largest magnitude.
+    gradient_table: Option<(Vec<f32>, f32)>,
 }
 
 /// Empty-space skipping for [`render_skipping`]: a brick grid and the
@@ -110,6 +112,19 @@ impl Ctx<'_> {
         rgb * (l.ambient + l.diffuse * ndl) + Vec3::splat(l.specular * ndl.powf(l.shininess))
     }
 
+    /// The gradient-opacity factor at `p` (the shader's `gradient_opacity`:
+    /// the table read with a lerp).
+    fn gradient_opacity(&self, p: Vec3) -> f32 {
+        let Some((table, g_max)) = &self.gradient_table else {
+            return 1.0;
+        };
+        let n = table.len() as f32;
+        let x = (self.gradient(p).length() / g_max).clamp(0.0, 1.0) * (n - 1.0);
+        let i = x.floor().min(n - 2.0);
+        let (a, b) = (table[i as usize], table[i as usize + 1]);
+        a + (b - a) * (x - i)
+    }
+
     fn window(&self, v: f32) -> f32 {
         let (lo, hi) = self.s.window;
         ((v - lo) / (hi - lo).max(1e-20)).clamp(0.0, 1.0)
@@ -162,7 +177,10 @@ impl Ctx<'_> {
                     k += 1;
                     taken += 1;
                     let v = self.value(p);
-                    let e = lut_lookup(&self.lut, (v - self.lut_lo) * self.lut_inv);
+                    let mut e = lut_lookup(&self.lut, (v - self.lut_lo) * self.lut_inv);
+                    if self.gradient_table.is_some() {
+                        e[3] *= self.gradient_opacity(p);
+                    }
                     if e[3] > 0.0 {
                         let mut rgb = Vec3::new(e[0], e[1], e[2]);
                         if s.tf.shade {
@@ -277,6 +295,7 @@ pub fn render_with(
         grad_eps: gradient_epsilon(range, vol.spacing().min_element()),
         skip,
         backdrop,
+        gradient_table: settings.tf.gradient_table(),
     };
     debug_assert_eq!(ctx.lut.len(), LUT_SIZE);
     let (w, h) = (settings.width, settings.height);

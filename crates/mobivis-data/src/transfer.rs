@@ -27,6 +27,13 @@
 //!   spacing); the lookup table corrects it for the actual sample step with
 //!   `a' = 1 − (1 − a)^step`.
 //! - `shade` (default true): gradient Blinn–Phong shading in composite mode.
+//! - `gradient_opacity` (optional): `[g, a]` points over the gradient
+//!   magnitude `g` (voxel-value units per mm, as 3D Slicer's and VTK's
+//!   gradient opacity): each sample's opacity is multiplied by it, which
+//!   makes the function two-dimensional over value × gradient magnitude
+//!   (separable) — flat regions fade, boundaries stay. As in VTK, it scales
+//!   the step-corrected opacity. Its positions are gradient magnitudes in
+//!   either `units`.
 
 use serde::{Deserialize, Serialize};
 
@@ -63,7 +70,14 @@ pub struct TransferFunction {
     /// Gradient shading in composite mode.
     #[serde(default = "yes")]
     pub shade: bool,
+    /// Opacity factor over the gradient magnitude `[g, a]` (value units per
+    /// mm); empty: none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gradient_opacity: Vec<[f32; 2]>,
 }
+
+/// Entries of the gradient-opacity table ([`TransferFunction::gradient_table`]).
+pub const GRADIENT_TABLE_SIZE: usize = 256;
 
 fn yes() -> bool {
     true
@@ -156,6 +170,14 @@ impl TransferFunction {
         for p in &self.opacity {
             if !p.iter().all(|v| v.is_finite()) || !(0.0..=1.0).contains(&p[1]) {
                 return Err(bad(format!("opacity point {p:?} must be finite with a in 0..1")));
+            }
+        }
+        if self.gradient_opacity.len() > 4096 {
+            return Err(bad("more than 4096 gradient-opacity points".into()));
+        }
+        for p in &self.gradient_opacity {
+            if !p.iter().all(|v| v.is_finite()) || p[0] < 0.0 || !(0.0..=1.0).contains(&p[1]) {
+                return Err(bad(format!("gradient-opacity point {p:?} must have g ≥ 0 and a in 0..1")));
             }
         }
         Ok(())
@@ -274,6 +296,30 @@ impl TransferFunction {
         Ok(())
     }
 
+    /// The gradient-opacity factor at gradient magnitude `g` (1 without
+    /// gradient opacity): piecewise linear, the end values held.
+    pub fn gradient_opacity_at(&self, g: f32) -> f32 {
+        if self.gradient_opacity.is_empty() {
+            return 1.0;
+        }
+        let mut pts: Vec<(f32, [f32; 1])> = self.gradient_opacity.iter().map(|p| (p[0], [p[1]])).collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        piecewise(&pts, g)[0]
+    }
+
+    /// The gradient-opacity table both casters read: [`GRADIENT_TABLE_SIZE`]
+    /// factors at `g = i / (n − 1) · g_max`, and `g_max` (the last point's
+    /// magnitude; beyond it the last factor holds). `None` without gradient
+    /// opacity.
+    pub fn gradient_table(&self) -> Option<(Vec<f32>, f32)> {
+        if self.gradient_opacity.is_empty() {
+            return None;
+        }
+        let g_max = self.gradient_opacity.iter().map(|p| p[0]).fold(0.0f32, f32::max).max(1e-6);
+        let n = GRADIENT_TABLE_SIZE;
+        Some(((0..n).map(|i| self.gradient_opacity_at(i as f32 / (n - 1) as f32 * g_max)).collect(), g_max))
+    }
+
     /// The JSON text [`Self::from_json`] reads back to the same function
     /// (a transfer-function file users save and load).
     pub fn to_json(&self) -> String {
@@ -316,6 +362,7 @@ impl TransferFunction {
             color: vec![[lo, 0.0, 0.0, 0.0], [hi, 1.0, 1.0, 1.0]],
             opacity: vec![[lo, 0.0], [hi, 1.0]],
             shade: true,
+            gradient_opacity: vec![],
         }
     }
 
@@ -472,6 +519,26 @@ mod edit_tests {
         assert_eq!(tf.eval(40.0, (0.0, 1.0))[..3], [0.865, 0.865, 0.865]);
         assert!(tf.set_colormap("rainbow").is_err());
         assert_eq!(TransferFunction::from_json(&tf.to_json()).unwrap(), tf);
+    }
+
+    #[test]
+    fn gradient_opacity_is_a_table_over_the_magnitude() {
+        let mut tf = TransferFunction::preset("ct-bone").unwrap();
+        assert_eq!(tf.gradient_table(), None);
+        assert_eq!(tf.gradient_opacity_at(1e9), 1.0);
+        // Slicer's CT-Bone gradient opacity: 0 at 0, 1 at 2000 HU/mm (shape).
+        tf.gradient_opacity = vec![[2000.0, 1.0], [0.0, 0.0]];
+        tf.validate().unwrap();
+        assert!((tf.gradient_opacity_at(500.0) - 0.25).abs() < 1e-6);
+        assert_eq!(tf.gradient_opacity_at(5000.0), 1.0);
+        let (table, g_max) = tf.gradient_table().unwrap();
+        assert_eq!((table.len(), g_max), (GRADIENT_TABLE_SIZE, 2000.0));
+        for (i, &f) in table.iter().enumerate() {
+            assert!((f - i as f32 / 255.0).abs() < 1e-5, "{i}: {f}");
+        }
+        assert_eq!(TransferFunction::from_json(&tf.to_json()).unwrap(), tf);
+        tf.gradient_opacity.push([-1.0, 0.5]);
+        assert!(tf.validate().is_err());
     }
 
     #[test]

@@ -1,5 +1,6 @@
-//! Clipping and compositing with opaque geometry, on the GPU against the
-//! CPU reference (every mode, 3D texture and mosaic), and against closed
+//! Clipping, compositing with opaque geometry and the value × gradient
+//! transfer function (gradient opacity), on the GPU against the CPU
+//! reference (every mode, 3D texture and mosaic), and against closed
 //! forms: a crop box or plane at x = 0 seen along z leaves the kept half of
 //! the image exactly as without clipping and the other half empty; geometry
 //! in front of the volume hides it entirely; geometry through its middle
@@ -198,4 +199,38 @@ fn opaque_geometry_stops_rays_and_shows_behind_the_volume() {
     // Bad backdrops are errors, not panics.
     let bad = Backdrop { width: 4, height: 4, depth: vec![1.0; 3], color: vec![[0; 4]; 16] };
     assert!(BackdropTexture::new(&gpu, &bad).is_err());
+}
+
+#[test]
+fn gradient_opacity_matches_the_cpu_reference_and_fades_flat_regions() {
+    let Some(gpu) = test_gpu() else { return };
+    let c = VolumeRaycaster::new(&gpu).unwrap();
+    let vol = synthetic::shepp_logan(40);
+    let cam = Camera::orbit(
+        vol.anatomical_axes(),
+        vol.extent(),
+        Orbit { azimuth_deg: 30.0, elevation_deg: 15.0, distance: 1.0 },
+        false,
+        1.0,
+    );
+    let (lo, hi) = vol.range();
+    for shade in [false, true] {
+        let mut s = settings(&vol, RenderMode::Composite, cam, 64, false);
+        s.tf.shade = shade;
+        let plain = cpu_frame(&vol, &s, None);
+        // Opaque only where the value changes by a tenth of its range per
+        // voxel or more: the ellipsoids' interiors go, their boundaries stay.
+        let g = (hi - lo) / vol.spacing().min_element();
+        s.tf.gradient_opacity = vec![[0.0, 0.0], [0.02 * g, 0.0], [0.1 * g, 1.0]];
+        let cpu = cpu_frame(&vol, &s, None);
+        let changed = changed_fraction(&cpu, &plain);
+        assert!(changed > 0.05, "shade {shade}: gradient opacity changed only {:.1} %", changed * 100.0);
+        for path in paths(&gpu) {
+            let tex = VolumeTexture::upload_path(&gpu, &vol, path).unwrap();
+            let got = gpu_frame(&gpu, &c, &tex, &s, None);
+            let psnr = psnr_rgb8(&got, &cpu);
+            eprintln!("gradient opacity shade {shade} {path:?}: {psnr:.1} dB ({:.0} % changed)", changed * 100.0);
+            assert!(psnr >= 35.0, "shade {shade} {path:?}: GPU vs CPU {psnr:.1} dB");
+        }
+    }
 }

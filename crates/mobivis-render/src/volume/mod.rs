@@ -17,6 +17,7 @@ use bytemuck::{Pod, Zeroable};
 use mobivis_data::RaycastSettings;
 use mobivis_data::gpu_volume::TexelFormat;
 use mobivis_data::raycast::{Backdrop, LUT_SIZE, MAX_CLIP_PLANES, gradient_epsilon};
+use mobivis_data::transfer::GRADIENT_TABLE_SIZE;
 use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
 
 use crate::fullscreen::{fullscreen_pipeline, sampler_entry, texture_entry, texture_entry_unfilterable, uniform_entry};
@@ -87,11 +88,20 @@ fn sample_tc(tc: vec3f) -> f32 {
 /// composite with shading, skipping, clipping and a backdrop compiled in
 /// (what the slice passes append to: they use its functions).
 pub fn raycast_wgsl(mosaic: bool) -> String {
-    raycast_wgsl_variant(Variant { mosaic, mode: 0, shade: true, skip: true, clip: true, backdrop: true, rgb: true })
+    raycast_wgsl_variant(Variant {
+        mosaic,
+        mode: 0,
+        shade: true,
+        skip: true,
+        clip: true,
+        backdrop: true,
+        rgb: true,
+        gradop: true,
+    })
 }
 
 /// A specialization of the ray caster, its choices compiled in as WGSL
-/// constants (`MODE`, `SHADE`, `SKIP`, `CLIP`, `BACKDROP`, `RGB`): software
+/// constants (`MODE`, `SHADE`, `SKIP`, `CLIP`, `BACKDROP`, `RGB`, `GRADOP`): software
 /// rasterizers run a branch's body for every lane even when a uniform says
 /// none takes it, so a composite loop carrying unused gradient shading cost
 /// 2.5× (measured on llvmpipe). Pipelines are made per variant on first use.
@@ -111,6 +121,8 @@ pub struct Variant {
     pub backdrop: bool,
     /// The texels are RGB blocks (BC1, ETC2) whose channels' mean is the value.
     pub rgb: bool,
+    /// Composite multiplies opacity by the transfer function's gradient opacity.
+    pub gradop: bool,
 }
 
 impl Variant {
@@ -119,6 +131,7 @@ impl Variant {
         Variant {
             mosaic: matches!(vol.layout, VolumeLayout::Mosaic(_)),
             rgb: matches!(vol.texel_format, TexelFormat::Block(c) if c.is_rgb()),
+            gradop: settings.mode == mobivis_data::RenderMode::Composite && !settings.tf.gradient_opacity.is_empty(),
             mode: settings.mode.index(),
             shade: settings.tf.shade && settings.mode == mobivis_data::RenderMode::Composite,
             skip: skip && matches!(settings.mode, mobivis_data::RenderMode::Composite | mobivis_data::RenderMode::Iso),
@@ -135,13 +148,14 @@ pub fn raycast_wgsl_variant(v: Variant) -> String {
     let at = RAYCAST_WGSL.find("@group(0) @binding(2)").unwrap_or(0);
     format!(
         "const MODE: u32 = {}u;\nconst SHADE: bool = {};\nconst SKIP: bool = {};\nconst CLIP: bool = {};\n\
-         const BACKDROP: bool = {};\nconst RGB: bool = {};\n{}{sample}\n{}",
+         const BACKDROP: bool = {};\nconst RGB: bool = {};\nconst GRADOP: bool = {};\n{}{sample}\n{}",
         v.mode,
         v.shade,
         v.skip,
         v.clip,
         v.backdrop,
         v.rgb,
+        v.gradop,
         &RAYCAST_WGSL[..at],
         &RAYCAST_WGSL[at..]
     )
@@ -185,6 +199,8 @@ pub(crate) struct Params {
     crop_lo: [f32; 4],
     crop_hi: [f32; 4],
     planes: [[f32; 4]; MAX_CLIP_PLANES],
+    gradop: [f32; 4],
+    gradop_table: [[f32; 4]; GRADIENT_TABLE_SIZE / 4],
 }
 
 /// The fragment-shader ray caster: every mode of
@@ -600,6 +616,7 @@ impl VolumeRaycaster {
 }
 
 pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
+    let gradop = s.tf.gradient_table();
     let rp = s.camera.ray_params(s.width, s.height);
     let ext = vol.extent;
     let d = vol.dims;
@@ -652,6 +669,10 @@ pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
         crop_lo: s.clip.crop.map_or([0.0; 4], |(lo, _)| v4(lo, 0.0)),
         crop_hi: s.clip.crop.map_or([0.0; 4], |(_, hi)| v4(hi, 0.0)),
         planes: std::array::from_fn(|i| s.clip.planes.get(i).map_or([0.0; 4], |pl| v4(pl.normal, pl.offset))),
+        gradop: [gradop.as_ref().map_or(1.0, |g| g.1), 0.0, 0.0, 0.0],
+        gradop_table: std::array::from_fn(|i| {
+            std::array::from_fn(|k| gradop.as_ref().map_or(1.0, |g| g.0[4 * i + k]))
+        }),
     }
 }
 
@@ -661,9 +682,10 @@ mod tests {
     fn raycast_shader_validates_with_naga() {
         for mosaic in [false, true] {
             for mode in 0..5 {
-                for k in 0..32u32 {
+                for k in 0..64u32 {
                     let (shade, skip, clip, backdrop) = (k & 1 != 0, k & 2 != 0, k & 4 != 0, k & 8 != 0);
-                    let v = super::Variant { mosaic, mode, shade, skip, clip, backdrop, rgb: k & 16 != 0 };
+                    let (rgb, gradop) = (k & 16 != 0, k & 32 != 0);
+                    let v = super::Variant { mosaic, mode, shade, skip, clip, backdrop, rgb, gradop };
                     crate::validate_wgsl(&super::raycast_wgsl_variant(v), &format!("{v:?}"));
                 }
             }
@@ -672,6 +694,9 @@ mod tests {
 
     #[test]
     fn params_are_std140_sized() {
-        assert_eq!(std::mem::size_of::<super::Params>(), (23 + super::MAX_CLIP_PLANES) * 16);
+        assert_eq!(
+            std::mem::size_of::<super::Params>(),
+            (24 + super::MAX_CLIP_PLANES + mobivis_data::transfer::GRADIENT_TABLE_SIZE / 4) * 16
+        );
     }
 }

@@ -2,7 +2,8 @@
 // too, the pipeline's variant as constants: `MODE` (RenderMode::index),
 // `SHADE` (composite shades with the gradient), `SKIP` (rays read the brick
 // occupancy), `CLIP` (a crop box or planes), `BACKDROP` (opaque geometry),
-// `RGB` (RGB block texels: the value is the channels' mean).
+// `RGB` (RGB block texels: the value is the channels' mean), `GRADOP`
+// (opacity times the gradient opacity, a value × gradient-magnitude function).
 // Software rasterizers run a branch's body for every lane when a uniform
 // says no lane takes it, so what a frame does not use is compiled out. The math
 // is documented in mobivis_data::raycast and mirrored by the CPU reference
@@ -36,6 +37,8 @@ struct Params {
     crop_lo: vec4f,    // xyz crop box min (volume frame)
     crop_hi: vec4f,    // xyz crop box max
     planes: array<vec4f, 6>, // xyz unit normal, w offset: keeps dot(n, p) >= w
+    gradop: vec4f,     // x largest gradient magnitude of the gradient-opacity table
+    gradop_table: array<vec4f, 64>, // 256 gradient-opacity factors, four per vec4
 };
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -136,6 +139,17 @@ fn lut_at(v: f32) -> vec4f {
     let i = min(floor(x), n - 2.0);
     let a = lut_table[u32(i)];
     let b = lut_table[u32(i) + 1u];
+    return mix(a, b, x - i);
+}
+
+// The gradient-opacity factor at `pos`: the table over [0, gradop.x] read
+// with a lerp (the CPU twin is Ctx::gradient_opacity).
+fn gradient_opacity(pos: vec3f) -> f32 {
+    let x = clamp(length(gradient(pos)) / p.gradop.x, 0.0, 1.0) * 255.0;
+    let i = min(floor(x), 254.0);
+    let k = u32(i);
+    let a = p.gradop_table[k / 4u][k % 4u];
+    let b = p.gradop_table[(k + 1u) / 4u][(k + 1u) % 4u];
     return mix(a, b, x - i);
 }
 
@@ -293,7 +307,10 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 continue;
             }
             k++;
-            let e = lut_at(sample_tc(tc0 + tcd * t) * p.value.x + p.value.y);
+            var e = lut_at(sample_tc(tc0 + tcd * t) * p.value.x + p.value.y);
+            if (GRADOP) {
+                e.a *= gradient_opacity(pos);
+            }
             if (!SHADE) {
                 // Branchless: a transparent sample adds nothing.
                 let w = (1.0 - a) * e.a;
