@@ -28,12 +28,22 @@ pub const RAYCAST_WGSL: &str = include_str!("raycast.wgsl");
 /// The volume binding and `sample_tc` of the 3D-texture path.
 const SAMPLE_3D: &str = "@group(0) @binding(1) var volume: texture_3d<f32>;
 
-fn sample_tc(tc: vec3f) -> f32 {
-    let s = textureSampleLevel(volume, volume_sampler, tc * p.tc_scale.xyz, 0.0);
+// The scale from volume to texture coordinates (padding to whole blocks).
+fn tc_scale() -> vec3f {
+    return p.tc_scale.xyz;
+}
+
+// The texel value at texture coordinates `t` (volume coordinates · tc_scale()).
+fn sample_scaled(t: vec3f) -> f32 {
+    let s = textureSampleLevel(volume, volume_sampler, t, 0.0);
     if (RGB) {
         return dot(s, p.channels);
     }
     return s.r;
+}
+
+fn sample_tc(tc: vec3f) -> f32 {
+    return sample_scaled(tc * tc_scale());
 }
 ";
 
@@ -55,6 +65,14 @@ fn tile_texel(xy: vec2f, g: i32) -> vec4f {
     let dims = vec2f(1.0) / p.texel.xy;
     let t = corner + vec2f(1.0) + clamp(xy * dims, vec2f(0.5), dims - vec2f(0.5));
     return textureSampleLevel(volume, volume_sampler, t / p.mosaic_page.xy, page, 0.0);
+}
+
+fn tc_scale() -> vec3f {
+    return vec3f(1.0);
+}
+
+fn sample_scaled(t: vec3f) -> f32 {
+    return sample_tc(t);
 }
 
 fn sample_tc(tc: vec3f) -> f32 {
@@ -670,9 +688,7 @@ pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
         crop_hi: s.clip.crop.map_or([0.0; 4], |(_, hi)| v4(hi, 0.0)),
         planes: std::array::from_fn(|i| s.clip.planes.get(i).map_or([0.0; 4], |pl| v4(pl.normal, pl.offset))),
         gradop: [gradop.as_ref().map_or(1.0, |g| g.1), 0.0, 0.0, 0.0],
-        gradop_table: std::array::from_fn(|i| {
-            std::array::from_fn(|k| gradop.as_ref().map_or(1.0, |g| g.0[4 * i + k]))
-        }),
+        gradop_table: std::array::from_fn(|i| std::array::from_fn(|k| gradop.as_ref().map_or(1.0, |g| g.0[4 * i + k]))),
     }
 }
 

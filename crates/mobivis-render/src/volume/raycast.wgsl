@@ -134,8 +134,13 @@ fn shade(rgb: vec3f, pos: vec3f, dir: vec3f) -> vec3f {
 // Two table entries and a lerp: exactly the CPU twin's lut_lookup (no
 // format conversion or filter-weight rounding).
 fn lut_at(v: f32) -> vec4f {
+    return lut_at_u((v - p.value.z) * p.value.w);
+}
+
+// The table at u in [0, 1] over its value range.
+fn lut_at_u(u: f32) -> vec4f {
     let n = p.lut.x;
-    let x = clamp((v - p.value.z) * p.value.w, 0.0, 1.0) * (n - 1.0);
+    let x = clamp(u, 0.0, 1.0) * (n - 1.0);
     let i = min(floor(x), n - 2.0);
     let a = lut_table[u32(i)];
     let b = lut_table[u32(i) + 1u];
@@ -295,9 +300,12 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         var c = vec3f(0.0);
         var a = 0.0;
         var sk = Skipper(-1.0);
-        // Texture coordinates along the ray, tc(t) = tc0 + tcd · t.
-        let tc0 = origin * p.inv_extent.xyz + 0.5;
-        let tcd = dir * p.inv_extent.xyz;
+        // Texture coordinates along the ray, tc(t) = tc0 + tcd · t, and the
+        // table coordinate of a texel, u = texel · ua + ub.
+        let tc0 = (origin * p.inv_extent.xyz + 0.5) * tc_scale();
+        let tcd = dir * p.inv_extent.xyz * tc_scale();
+        let ua = p.value.x * p.value.w;
+        let ub = (p.value.y - p.value.z) * p.value.w;
         for (var k = kr.x; k < kr.y;) {
             let t = t0 + (f32(k) + j) * step;
             let pos = origin + dir * t;
@@ -307,7 +315,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 continue;
             }
             k++;
-            var e = lut_at(sample_tc(tc0 + tcd * t) * p.value.x + p.value.y);
+            var e = lut_at_u(sample_scaled(tc0 + tcd * t) * ua + ub);
             if (GRADOP) {
                 e.a *= gradient_opacity(pos);
             }
