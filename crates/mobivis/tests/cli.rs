@@ -1095,3 +1095,114 @@ fn bench_volume_compares_skipping_on_the_ct() {
     }
     assert!(skip["occupancy_ms"].as_f64().is_some() && skip["skip"] == true && noskip["skip"] == false);
 }
+
+/// A 32³ `u8` NRRD of a soft ball (values rising to the centre), in `dir`.
+fn ball_nrrd(dir: &Path) -> PathBuf {
+    let n = 32usize;
+    let mut bytes = format!("NRRD0004\ntype: uint8\ndimension: 3\nsizes: {n} {n} {n}\nencoding: raw\n\n").into_bytes();
+    for z in 0..n {
+        for y in 0..n {
+            for x in 0..n {
+                let c = |i: usize| (i as f32 + 0.5) / n as f32 - 0.5;
+                let r = (c(x).powi(2) + c(y).powi(2) + c(z).powi(2)).sqrt();
+                bytes.push((255.0 * (1.0 - 2.2 * r).clamp(0.0, 1.0)) as u8);
+            }
+        }
+    }
+    let p = dir.join("ball.nrrd");
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+#[test]
+fn clipping_and_tf_edits_are_checked_before_the_gpu_and_exit_2() {
+    let dir = scratch("clipflags");
+    let out = dir.join("out.png");
+    let o = out.to_str().unwrap();
+    let ball = ball_nrrd(&dir);
+    let ball = ball.to_str().unwrap();
+    for args in [
+        &["render", "volume", ball, "--crop", "0,10,5,5,0,10", "-o", o][..],
+        &["render", "volume", ball, "--crop", "0,10,0,10", "-o", o],
+        &["render", "volume", ball, "--clip", "1,2,3,0,0,0", "-o", o],
+        &["render", "volume", ball, "--tf-wl", "-5,40", "-o", o],
+        &["render", "volume", ball, "--colormap", "rainbow", "-o", o],
+        &["bench", "volume", "--protocol", "nope"],
+        &["bench", "volume", "--drag", "0"],
+        &["bench", "volume", "--target-ms", "0", "--drag", "3"],
+        &["bench", "volume", "--tf-rebuild", "4"],
+    ] {
+        assert_bad_input(args, &out);
+    }
+    let seven: Vec<String> = (0..7).map(|_| "0,0,0,1,0,0".to_string()).collect();
+    let mut args = vec!["render", "volume", ball, "-o", o];
+    for c in &seven {
+        args.extend(["--clip", c.as_str()]);
+    }
+    assert_bad_input(&args, &out);
+}
+
+#[test]
+fn a_crop_on_the_cpu_empties_what_it_cuts_and_the_tf_saved_reads_back() {
+    let dir = scratch("crop");
+    let (full, half, tf) = (dir.join("full.png"), dir.join("half.png"), dir.join("tf.json"));
+    let ball = ball_nrrd(&dir);
+    let ball = ball.to_str().unwrap();
+    let base = ["render", "volume", ball, "--cpu", "--view", "+z", "--ortho", "--no-jitter"];
+    let o = mobivis(&[&base[..], &["-o", full.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The ball is 32³: keep x < 16.
+    let args = ["--crop", "0,16,0,32,0,32", "--tf-wl", "0.8,0.5", "--save-tf", tf.to_str().unwrap()];
+    let o = mobivis(&[&base[..], &args, &["-o", half.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (a, b) = (image::open(&full).unwrap().to_rgba8(), image::open(&half).unwrap().to_rgba8());
+    let right: u64 = b.enumerate_pixels().filter(|(x, _, _)| *x >= b.width() / 2).map(|(_, _, p)| p[0] as u64).sum();
+    assert_eq!(right, 0, "the cropped half is empty");
+    let left = |img: &image::RgbaImage| -> u64 {
+        img.enumerate_pixels().filter(|(x, _, _)| *x < img.width() / 2).map(|(_, _, p)| p[0] as u64).sum()
+    };
+    assert!(left(&a) > 0 && left(&b) > 0, "the kept half shows the ball");
+    let saved = mobivis_data::TransferFunction::from_json(&std::fs::read_to_string(&tf).unwrap()).unwrap();
+    let (w, c) = saved.window_level();
+    assert!((w - 0.8).abs() < 1e-5 && (c - 0.5).abs() < 1e-5, "{w}, {c}");
+}
+
+#[test]
+fn bench_volume_drag_meets_the_target_and_converges() {
+    if !has_gpu() {
+        return;
+    }
+    let dir = scratch("drag");
+    let json = dir.join("drag.json");
+    let ball = ball_nrrd(&dir);
+    let ball = ball.to_str().unwrap();
+    let o = mobivis(&[
+        "bench",
+        "volume",
+        "--input",
+        ball,
+        "--preset",
+        "mip-grey",
+        "--drag",
+        "6",
+        "--size",
+        "96x96",
+        "--warmup",
+        "1",
+        "--target-ms",
+        "1000",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let runs = doc["runs"].as_array().unwrap();
+    let get = |n: &str| runs.iter().find(|r| r["name"] == n).unwrap_or_else(|| panic!("no {n} in {runs:?}"));
+    let (i, s) = (get("mobivis/interactive"), get("mobivis/still"));
+    assert_eq!(i["frames"], 6);
+    assert!(i["scale_p50"].as_f64().is_some_and(|v| (0.25..=1.0).contains(&v)), "{i}");
+    assert_eq!(s["converged"], true);
+    assert_eq!(s["passes"], 4);
+    assert!(s["psnr_vs_full_quality"].as_f64().is_some_and(|v| v >= 40.0), "{s}");
+    assert!(s["psnr_vs_reference"].as_f64().is_some_and(|v| v >= 35.0), "{s}");
+}
