@@ -10,22 +10,14 @@ use glam::Vec3;
 use mobivis_bake::metrics::{max_diff_rgb8, psnr_rgb8};
 use mobivis_bake::raycast::render_with;
 use mobivis_data::raycast::{Backdrop, Clip, ClipPlane};
-use mobivis_data::{Camera, Orbit, RaycastSettings, RenderMode, ViewAxis, Volume, synthetic};
+use mobivis_data::{Camera, RaycastSettings, RenderMode, ViewAxis, Volume, synthetic};
 use mobivis_gpu::{Gpu, OffscreenTarget, test_gpu};
-use mobivis_render::volume::{BackdropTexture, VolumePath};
+use mobivis_render::volume::BackdropTexture;
 use mobivis_render::{VolumeInputs, VolumeRaycaster, VolumeTexture, render_volume_frame_with};
 
 #[path = "support/settings.rs"]
 mod settings;
-use settings::settings;
-
-fn paths(gpu: &Gpu) -> Vec<VolumePath> {
-    let mut v = vec![VolumePath::Mosaic];
-    if gpu.tier().has_3d_textures() {
-        v.push(VolumePath::Texture3d);
-    }
-    v
-}
+use settings::{orbit_camera, paths, settings};
 
 fn gpu_frame(
     gpu: &Gpu,
@@ -112,13 +104,7 @@ fn oblique_planes_and_a_crop_box_match_the_cpu_reference() {
         ],
     };
     for (az, el, ortho) in [(35.0, 20.0, false), (120.0, -30.0, true)] {
-        let cam = Camera::orbit(
-            vol.anatomical_axes(),
-            vol.extent(),
-            Orbit { azimuth_deg: az, elevation_deg: el, distance: 1.0 },
-            ortho,
-            1.0,
-        );
+        let cam = orbit_camera(&vol, az, el, 1.0, ortho);
         for mode in RenderMode::ALL {
             let mut s = settings(&vol, mode, cam, 64, true);
             let unclipped = cpu_frame(&vol, &s, None);
@@ -142,13 +128,7 @@ fn opaque_geometry_stops_rays_and_shows_behind_the_volume() {
     let Some(gpu) = test_gpu() else { return };
     let c = VolumeRaycaster::new(&gpu).unwrap();
     let vol = synthetic::shepp_logan(40);
-    let cam = Camera::orbit(
-        vol.anatomical_axes(),
-        vol.extent(),
-        Orbit { azimuth_deg: 25.0, elevation_deg: 10.0, distance: 1.0 },
-        false,
-        1.0,
-    );
+    let cam = orbit_camera(&vol, 25.0, 10.0, 1.0, false);
     let size = 64u32;
     let eye_to_centre = cam.ray_params(size, size).forward.dot(-cam.ray_params(size, size).eye);
     // A colourful wall through the middle of the volume, at half the
@@ -206,13 +186,7 @@ fn gradient_opacity_matches_the_cpu_reference_and_fades_flat_regions() {
     let Some(gpu) = test_gpu() else { return };
     let c = VolumeRaycaster::new(&gpu).unwrap();
     let vol = synthetic::shepp_logan(40);
-    let cam = Camera::orbit(
-        vol.anatomical_axes(),
-        vol.extent(),
-        Orbit { azimuth_deg: 30.0, elevation_deg: 15.0, distance: 1.0 },
-        false,
-        1.0,
-    );
+    let cam = orbit_camera(&vol, 30.0, 15.0, 1.0, false);
     let (lo, hi) = vol.range();
     for shade in [false, true] {
         let mut s = settings(&vol, RenderMode::Composite, cam, 64, false);

@@ -8,14 +8,14 @@ use mobivis_bake::metrics::psnr_rgb8;
 use mobivis_bake::raycast::render;
 use mobivis_data::quality::QualityController;
 use mobivis_data::raycast::Sampling;
-use mobivis_data::{Camera, Orbit, RaycastSettings, RenderMode, TransferFunction, Volume, synthetic};
+use mobivis_data::{RaycastSettings, RenderMode, TransferFunction, Volume, synthetic};
 use mobivis_gpu::{Gpu, test_gpu};
 use mobivis_render::volume::{ProgressiveRenderer, VolumePath};
 use mobivis_render::{VolumeInputs, VolumeRaycaster, VolumeTexture};
 
 #[path = "support/settings.rs"]
 mod settings;
-use settings::settings;
+use settings::{orbit_camera, settings};
 
 #[path = "support/data.rs"]
 mod data;
@@ -112,13 +112,7 @@ fn interactive_frames_upsample_and_still_frames_converge() {
     let Some(gpu) = test_gpu() else { return };
     let c = VolumeRaycaster::new(&gpu).unwrap();
     let vol = synthetic::shepp_logan(48);
-    let cam = Camera::orbit(
-        vol.anatomical_axes(),
-        vol.extent(),
-        Orbit { azimuth_deg: 30.0, elevation_deg: 15.0, distance: 1.0 },
-        false,
-        1.0,
-    );
+    let cam = orbit_camera(&vol, 30.0, 15.0, 1.0, false);
     check(&gpu, &c, "shepp-logan", &vol, &settings(&vol, RenderMode::Composite, cam, 64, false));
 }
 
@@ -128,13 +122,7 @@ fn the_real_ct_converges_to_the_full_quality_render() {
     let Some(dir) = data::data_dir("volumes") else { return };
     let c = VolumeRaycaster::new(&gpu).unwrap();
     let vol = mobivis_io::read_volume(&dir.join("volumes/cranium_ct.nhdr"), &Default::default()).unwrap();
-    let cam = Camera::orbit(
-        vol.anatomical_axes(),
-        vol.extent(),
-        Orbit { azimuth_deg: 30.0, elevation_deg: 15.0, distance: 1.0 },
-        false,
-        1.0,
-    );
+    let cam = orbit_camera(&vol, 30.0, 15.0, 1.0, false);
     let mut s = settings(&vol, RenderMode::Composite, cam, 96, false);
     s.tf = TransferFunction::preset("ct-bone").unwrap();
     check(&gpu, &c, "ct ct-bone", &vol, &s);

@@ -8,12 +8,12 @@ use mobivis_bake::raycast::{Skip, render_skipping};
 use mobivis_data::bricks::{BRICK, BrickGrid};
 use mobivis_data::{Camera, Orbit, RenderMode, TransferFunction, Volume, synthetic};
 use mobivis_gpu::{Gpu, OffscreenTarget, test_gpu};
-use mobivis_render::volume::{SkipTexture, VolumePath};
+use mobivis_render::volume::SkipTexture;
 use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame_skipping};
 
 #[path = "support/settings.rs"]
 mod settings;
-use settings::settings;
+use settings::{orbit_camera, paths, settings};
 
 #[path = "support/data.rs"]
 mod data;
@@ -35,14 +35,6 @@ fn frame(
     let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
     render_volume_frame_skipping(gpu, c, tex, &lut, s, skip, &target).unwrap();
     target.read(gpu).unwrap()
-}
-
-fn paths(gpu: &Gpu) -> Vec<VolumePath> {
-    let mut v = vec![VolumePath::Mosaic];
-    if gpu.tier().has_3d_textures() {
-        v.push(VolumePath::Texture3d);
-    }
-    v
 }
 
 /// GPU frames with and without skipping, and the CPU twin's samples.
@@ -75,13 +67,7 @@ fn skipping_empty_bricks_keeps_the_image() {
     let c = VolumeRaycaster::new(&gpu).unwrap();
     for (name, vol) in [("shepp-logan", synthetic::shepp_logan(48)), ("sphere", synthetic::sphere(40, 0.45, 220, 0))] {
         for (az, el, ortho) in [(35.0, 20.0, false), (100.0, -40.0, true)] {
-            let cam = Camera::orbit(
-                vol.anatomical_axes(),
-                vol.extent(),
-                Orbit { azimuth_deg: az, elevation_deg: el, distance: 1.0 },
-                ortho,
-                1.0,
-            );
+            let cam = orbit_camera(&vol, az, el, 1.0, ortho);
             for mode in [RenderMode::Composite, RenderMode::Iso] {
                 for jitter in [false, true] {
                     let s = settings(&vol, mode, cam, 64, jitter);
@@ -109,13 +95,7 @@ fn skipping_on_the_real_ct_saves_three_quarters_of_the_samples() {
     let Some(dir) = data::data_dir("volumes") else { return };
     let c = VolumeRaycaster::new(&gpu).unwrap();
     let vol = mobivis_io::read_volume(&dir.join("volumes/cranium_ct.nhdr"), &Default::default()).unwrap();
-    let cam = Camera::orbit(
-        vol.anatomical_axes(),
-        vol.extent(),
-        Orbit { azimuth_deg: 30.0, elevation_deg: 15.0, distance: 1.0 },
-        false,
-        1.0,
-    );
+    let cam = orbit_camera(&vol, 30.0, 15.0, 1.0, false);
     let mut s = settings(&vol, RenderMode::Composite, cam, 96, true);
     s.tf = TransferFunction::preset("ct-bone").unwrap();
     let (w, wo) = check(&gpu, &c, "ct ct-bone", &vol, &s);

@@ -2,7 +2,7 @@
 //! a transfer function with a transparent low end and ramps, the window
 //! over the data range, the isosurface at 45 % of it, half-voxel steps.
 
-use mobivis_data::{Camera, Lighting, RaycastSettings, RenderMode, TransferFunction, Volume};
+use mobivis_data::{Camera, Lighting, Orbit, RaycastSettings, RenderMode, TransferFunction, Volume};
 
 /// The test settings of `vol` in `mode` from `camera`, `size`² pixels.
 pub(crate) fn settings(vol: &Volume, mode: RenderMode, camera: Camera, size: u32, jitter: bool) -> RaycastSettings {
@@ -29,4 +29,23 @@ pub(crate) fn settings(vol: &Volume, mode: RenderMode, camera: Camera, size: u32
         clip: Default::default(),
         sampling: Default::default(),
     }
+}
+
+/// An orbit camera around `vol` at `az`, `el` degrees and the fitted distance
+/// times `distance`, square images.
+#[allow(dead_code)]
+pub(crate) fn orbit_camera(vol: &Volume, az: f32, el: f32, distance: f32, ortho: bool) -> Camera {
+    let orbit = Orbit { azimuth_deg: az, elevation_deg: el, distance };
+    Camera::orbit(vol.anatomical_axes(), vol.extent(), orbit, ortho, 1.0)
+}
+
+/// The texture paths this tier has: the mosaic always, the 3D texture where it exists.
+#[allow(dead_code)]
+pub(crate) fn paths(gpu: &mobivis_gpu::Gpu) -> Vec<mobivis_render::volume::VolumePath> {
+    use mobivis_render::volume::VolumePath;
+    let mut v = vec![VolumePath::Mosaic];
+    if gpu.tier().has_3d_textures() {
+        v.push(VolumePath::Texture3d);
+    }
+    v
 }
