@@ -67,10 +67,7 @@ fn project(pos: vec3f) -> vec4f {
     let d = pos - p.eye.xyz;
     let x = dot(d, p.right.xyz) / dot(p.right.xyz, p.right.xyz);
     let y = dot(d, p.up.xyz) / dot(p.up.xyz, p.up.xyz);
-    var w = 1.0;
-    if (p.eye.w < 0.5) {
-        w = dot(d, p.forward.xyz);
-    }
+    let w = select(1.0, dot(d, p.forward.xyz), p.eye.w < 0.5);
     return vec4f(x, y, 0.5 * w, w);
 }
 
@@ -252,13 +249,13 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     let pix = floor(frag.xy);
     let size = vec2f(p.right.w, p.up.w);
     let ndc = vec2f((pix.x + 0.5) / size.x * 2.0 - 1.0, 1.0 - (pix.y + 0.5) / size.y * 2.0);
-    var origin = p.eye.xyz;
-    var dir = p.forward.xyz;
-    if (p.eye.w > 0.5) {
-        origin = p.eye.xyz + p.right.xyz * ndc.x + p.up.xyz * ndc.y;
-    } else {
-        dir = normalize(p.forward.xyz + p.right.xyz * ndc.x + p.up.xyz * ndc.y);
-    }
+    // Branchless (Mesa's lavapipe compiles a shader variant per value of a
+    // uniform that decides a branch): orthographic rays start on the image
+    // plane, perspective ones at the eye.
+    let ortho = p.eye.w > 0.5;
+    let offset = p.right.xyz * ndc.x + p.up.xyz * ndc.y;
+    let origin = select(p.eye.xyz, p.eye.xyz + offset, ortho);
+    let dir = select(normalize(p.forward.xyz + offset), p.forward.xyz, ortho);
     // Opaque geometry: its colour behind the volume, its depth ends the ray.
     var bg = vec3f(0.0);
     var t_geom = 3.0e38;
@@ -288,11 +285,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     if (n == 0u) {
         return miss;
     }
-    var j = 0.5;
-    if (p.flags.y != 0u) {
-        j = f32(pcg(u32(pix.x) ^ pcg(u32(pix.y))) >> 8u) / 16777216.0;
-    }
-    j = fract(j + p.clip.w);
+    let hashed = f32(pcg(u32(pix.x) ^ pcg(u32(pix.y))) >> 8u) / 16777216.0;
+    let j = fract(select(0.5, hashed, p.flags.y != 0u) + p.clip.w);
     let ab = clip_interval(origin, dir, t0, min(t_far, t_geom));
     let kr = samples_in(t0, step, j, n, ab.x, ab.y);
     let mode = MODE;
