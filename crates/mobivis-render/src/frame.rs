@@ -132,12 +132,26 @@ pub fn render_volume_frame_with(
     let mut timer = GpuTimer::new(gpu, 1);
     let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("volume frame") });
     caster.record(&mut enc, target, vol, &bind, &mut timer)?;
+    submit_volume_frame(gpu, enc, timer, "volume frame", vol.extent, settings)
+}
+
+/// Resolves `timer`, submits `enc`, waits for the GPU and returns the
+/// frame's cost: its passes' times, the wall time from submit to idle, and
+/// the samples of `settings` through a box of `extent`.
+pub(crate) fn submit_volume_frame(
+    gpu: &Gpu,
+    mut enc: wgpu::CommandEncoder,
+    mut timer: GpuTimer,
+    context: &str,
+    extent: glam::Vec3,
+    settings: &RaycastSettings,
+) -> Result<FrameStats, GpuError> {
     timer.resolve(&mut enc);
     let start = Instant::now();
     gpu.queue.submit([enc.finish()]);
     gpu.wait()?;
     let wall_ms = start.elapsed().as_secs_f64() * 1e3;
-    gpu.check("volume frame")?;
+    gpu.check(context)?;
     let passes = timer.read(gpu)?;
-    Ok(FrameStats { passes, wall_ms, samples: count_samples(vol.extent, settings) })
+    Ok(FrameStats { passes, wall_ms, samples: count_samples(extent, settings) })
 }

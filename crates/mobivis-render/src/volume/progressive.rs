@@ -5,13 +5,11 @@
 //! and is blended into the output as the running mean of the passes
 //! (blend constant `1 / (pass + 1)`).
 
-use std::time::Instant;
-
 use mobivis_data::RaycastSettings;
 use mobivis_data::quality::FramePlan;
 use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
 
-use crate::frame::{FrameStats, VolumeInputs, count_samples};
+use crate::frame::{FrameStats, VolumeInputs, submit_volume_frame};
 use crate::fullscreen::{fullscreen_pipeline_blend, sampler_entry, texture_entry};
 use crate::volume::{VolumeRaycaster, linear_sampler};
 
@@ -170,17 +168,7 @@ impl ProgressiveRenderer {
             pass.set_bind_group(0, &present, &[]);
             pass.draw(0..3, 0..1);
         }
-        timer.resolve(&mut enc);
-        let start = Instant::now();
-        gpu.queue.submit([enc.finish()]);
-        gpu.wait()?;
-        let wall_ms = start.elapsed().as_secs_f64() * 1e3;
-        gpu.check("progressive frame")?;
-        let passes = timer.read(gpu)?;
-        Ok(RefineFrame {
-            stats: FrameStats { passes, wall_ms, samples: count_samples(inputs.vol.extent, &s) },
-            plan: *plan,
-            converged: plan.converges(),
-        })
+        let stats = submit_volume_frame(gpu, enc, timer, "progressive frame", inputs.vol.extent, &s)?;
+        Ok(RefineFrame { stats, plan: *plan, converged: plan.converges() })
     }
 }
