@@ -7,6 +7,7 @@ use mobivis_data::raycast::{
     Backdrop, LUT_SIZE, gradient_epsilon, intersect_box, sample_count, sample_offset, samples_in,
 };
 use mobivis_data::transfer::lut_lookup;
+use mobivis_data::transfer2d::Table2d;
 use mobivis_data::{RaycastSettings, RenderMode, Volume};
 use rayon::prelude::*;
 
@@ -46,6 +47,8 @@ struct Ctx<'a> {
     backdrop: Option<&'a Backdrop>,
     /// The gradient-opacity table and its largest magnitude.
     gradient_table: Option<(Vec<f32>, f32)>,
+    /// The 2D transfer function's table (it replaces `lut` in composite).
+    table2d: Option<Table2d>,
 }
 
 /// Empty-space skipping for [`render_skipping`]: a brick grid and the
@@ -102,7 +105,11 @@ impl Ctx<'_> {
 
     /// Two-sided Blinn–Phong from a headlight (`L = V = −dir`).
     fn shade(&self, rgb: Vec3, p: Vec3, dir: Vec3) -> Vec3 {
-        let g = self.gradient(p);
+        self.shade_with(rgb, self.gradient(p), dir)
+    }
+
+    /// [`Self::shade`] with the gradient at the sample given.
+    fn shade_with(&self, rgb: Vec3, g: Vec3, dir: Vec3) -> Vec3 {
         let len = g.length();
         if len <= self.grad_eps {
             return rgb;
@@ -176,15 +183,23 @@ impl Ctx<'_> {
                     }
                     k += 1;
                     taken += 1;
-                    let v = self.value(p);
-                    let mut e = lut_lookup(&self.lut, (v - self.lut_lo) * self.lut_inv);
+                    let u = (self.value(p) - self.lut_lo) * self.lut_inv;
+                    // A 2D function reads its table at the gradient magnitude
+                    // (the gradient then also shades).
+                    let (mut e, grad) = match &self.table2d {
+                        Some(t) => {
+                            let g = self.gradient(p);
+                            (t.lookup(u, g.length()), Some(g))
+                        }
+                        None => (lut_lookup(&self.lut, u), None),
+                    };
                     if self.gradient_table.is_some() {
                         e[3] *= self.gradient_opacity(p);
                     }
                     if e[3] > 0.0 {
                         let mut rgb = Vec3::new(e[0], e[1], e[2]);
                         if s.tf.shade {
-                            rgb = self.shade(rgb, p, dir);
+                            rgb = self.shade_with(rgb, grad.unwrap_or_else(|| self.gradient(p)), dir);
                         }
                         c += (1.0 - a) * e[3] * rgb;
                         a += (1.0 - a) * e[3];
@@ -296,6 +311,7 @@ pub fn render_with(
         skip,
         backdrop,
         gradient_table: settings.tf.gradient_table(),
+        table2d: settings.table2d(range),
     };
     debug_assert_eq!(ctx.lut.len(), LUT_SIZE);
     let (w, h) = (settings.width, settings.height);

@@ -112,7 +112,7 @@ impl BrickGrid {
     /// projections sample everything), for a volume of value `range`.
     pub fn occupancy(&self, s: &RaycastSettings, range: (f32, f32), margin: f32) -> Option<Vec<u8>> {
         match s.mode {
-            RenderMode::Composite => Some(self.occupancy_composite(&s.lut(range), range, margin)),
+            RenderMode::Composite => Some(self.occupancy_composite(&s.occupancy_lut(range), range, margin)),
             RenderMode::Iso => Some(self.occupancy_iso(s.iso, margin)),
             _ => None,
         }

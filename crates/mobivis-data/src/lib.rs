@@ -25,6 +25,7 @@ pub mod slices;
 pub mod synthetic;
 pub mod texel;
 pub mod transfer;
+pub mod transfer2d;
 pub mod volume;
 
 pub use camera::{Camera, Orbit, Projection, RayParams, ViewAxis};

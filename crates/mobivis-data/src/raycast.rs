@@ -140,6 +140,22 @@ impl RaycastSettings {
     pub fn lut(&self, range: (f32, f32)) -> Vec<[f32; 4]> {
         self.tf.lut(range, LUT_SIZE, self.step_voxels)
     }
+
+    /// The 2D transfer-function table ([`crate::transfer2d`]) for a volume
+    /// of value range `range`, when the function has one.
+    pub fn table2d(&self, range: (f32, f32)) -> Option<crate::transfer2d::Table2d> {
+        self.tf.table2d(range, self.step_voxels)
+    }
+
+    /// The 1D table whose opacity decides which bricks composite may skip:
+    /// the lookup table, or for a 2D function each value's largest opacity
+    /// over all gradient magnitudes.
+    pub fn occupancy_lut(&self, range: (f32, f32)) -> Vec<[f32; 4]> {
+        match self.table2d(range) {
+            Some(t) => t.max_over_gradients(),
+            None => self.lut(range),
+        }
+    }
 }
 
 /// The hash both casters use for jitter: PCG (O'Neill), as in Jarzynski &

@@ -34,8 +34,13 @@
 //!   (separable) — flat regions fade, boundaries stay. As in VTK, it scales
 //!   the step-corrected opacity. Its positions are gradient magnitudes in
 //!   either `units`.
+//! - `tf2d` (optional): a two-dimensional function over value × gradient
+//!   magnitude made of widgets ([`crate::transfer2d`] documents it); in
+//!   composite it replaces `color` and `opacity`.
 
 use serde::{Deserialize, Serialize};
+
+use crate::transfer2d::{Table2d, Tf2d, Widget};
 
 /// Where positions of control points live.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -74,6 +79,10 @@ pub struct TransferFunction {
     /// mm); empty: none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub gradient_opacity: Vec<[f32; 2]>,
+    /// A 2D function over value × gradient magnitude that replaces `color`
+    /// and `opacity` in composite; `None`: the 1D function.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tf2d: Option<Tf2d>,
 }
 
 /// Entries of the gradient-opacity table ([`TransferFunction::gradient_table`]).
@@ -121,6 +130,7 @@ pub const PRESET_NAMES: &[&str] = &[
     "mr-angio",
     "mr-t2-brain",
     "vtk-wavelet",
+    "ct-boundaries-2d",
 ];
 
 const PRESETS: &[(&str, &str)] = &[
@@ -137,6 +147,7 @@ const PRESETS: &[(&str, &str)] = &[
     ("mr-angio", include_str!("../presets/mr-angio.json")),
     ("mr-t2-brain", include_str!("../presets/mr-t2-brain.json")),
     ("vtk-wavelet", include_str!("../presets/vtk-wavelet.json")),
+    ("ct-boundaries-2d", include_str!("../presets/ct-boundaries-2d.json")),
 ];
 
 impl TransferFunction {
@@ -180,7 +191,76 @@ impl TransferFunction {
                 return Err(bad(format!("gradient-opacity point {p:?} must have g ≥ 0 and a in 0..1")));
             }
         }
+        if let Some(t) = &self.tf2d {
+            if !self.gradient_opacity.is_empty() {
+                return Err(
+                    bad("tf2d and gradient_opacity exclude each other (a 2D function has the gradient)".into()),
+                );
+            }
+            if let Some(p) = t.problem() {
+                return Err(bad(p));
+            }
+        }
         Ok(())
+    }
+
+    /// Adds a widget to the 2D function (making one, its gradient axis up
+    /// to `gradient_max`, when there is none); returns its index. Refused,
+    /// the function unchanged, when the widget is invalid.
+    pub fn add_widget(&mut self, w: Widget, gradient_max: f32) -> Result<usize, TfError> {
+        let mut t = self.tf2d.clone().unwrap_or(Tf2d { gradient_max, widgets: vec![] });
+        t.widgets.push(w);
+        self.replace_tf2d(t)?;
+        Ok(self.tf2d.as_ref().map_or(0, |t| t.widgets.len() - 1))
+    }
+
+    /// Moves widget `i` of the 2D function by `dv` in value (the function's
+    /// units) and `dg` in gradient magnitude.
+    pub fn move_widget(&mut self, i: usize, dv: f32, dg: f32) -> Result<(), TfError> {
+        let mut t = self.tf2d_or_err(i)?;
+        t.widgets[i].translate(dv, dg);
+        self.replace_tf2d(t)
+    }
+
+    /// Removes widget `i`; removing the last one returns to the 1D function.
+    pub fn remove_widget(&mut self, i: usize) -> Result<(), TfError> {
+        let mut t = self.tf2d_or_err(i)?;
+        t.widgets.remove(i);
+        if t.widgets.is_empty() {
+            self.tf2d = None;
+            return Ok(());
+        }
+        self.replace_tf2d(t)
+    }
+
+    fn tf2d_or_err(&self, i: usize) -> Result<Tf2d, TfError> {
+        let t = self.tf2d.clone().ok_or_else(|| TfError::BadValue {
+            name: self.name.clone(),
+            what: "no 2D transfer function (tf2d) to edit".into(),
+        })?;
+        self.check_index(i, t.widgets.len(), "tf2d widget")?;
+        Ok(t)
+    }
+
+    /// Sets the 2D function to `t` if the result validates.
+    fn replace_tf2d(&mut self, t: Tf2d) -> Result<(), TfError> {
+        let old = self.tf2d.replace(t);
+        if let Err(e) = self.validate() {
+            self.tf2d = old;
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// The rasterized 2D function over the value `range`, opacity corrected
+    /// for a step of `step_voxels` voxels; `None` without one.
+    pub fn table2d(&self, range: (f32, f32), step_voxels: f32) -> Option<Table2d> {
+        let units = self.units;
+        let map = move |x: f32| match units {
+            TfUnits::Value => x,
+            TfUnits::Normalized => range.0 + x * (range.1 - range.0),
+        };
+        self.tf2d.as_ref().map(|t| t.table(range, step_voxels, map))
     }
 
     /// Adds an opacity point at `x` (the function's units) with opacity `a`,
@@ -266,6 +346,13 @@ impl TransferFunction {
         }
         for p in &mut self.opacity {
             p[0] = map(p[0]);
+        }
+        // The 2D function's values move with the points; widths scale.
+        let scale = if w0 > 0.0 { width / w0 } else { 1.0 };
+        if let Some(t) = &mut self.tf2d {
+            for w in &mut t.widgets {
+                w.map_values(map, scale);
+            }
         }
         Ok(())
     }
@@ -363,6 +450,7 @@ impl TransferFunction {
             opacity: vec![[lo, 0.0], [hi, 1.0]],
             shade: true,
             gradient_opacity: vec![],
+            tf2d: None,
         }
     }
 
@@ -539,6 +627,44 @@ mod edit_tests {
         assert_eq!(TransferFunction::from_json(&tf.to_json()).unwrap(), tf);
         tf.gradient_opacity.push([-1.0, 0.5]);
         assert!(tf.validate().is_err());
+    }
+
+    #[test]
+    fn widgets_are_added_moved_and_removed_and_follow_window_level() {
+        use crate::transfer2d::Widget;
+        let mut tf = TransferFunction::window_ramp(0.0, 100.0);
+        assert!(tf.move_widget(0, 1.0, 0.0).is_err(), "no 2D function yet");
+        let tri = Widget::Triangle { value: 50.0, width: 20.0, gradient: [5.0, 40.0], color: [1.0; 3], opacity: 0.5 };
+        assert_eq!(tf.add_widget(tri.clone(), 80.0).unwrap(), 0);
+        assert_eq!(tf.tf2d.as_ref().unwrap().gradient_max, 80.0);
+        let boxed = Widget::Box { value: [0.0, 10.0], gradient: [0.0, 80.0], color: [0.5; 3], opacity: 0.1 };
+        assert_eq!(tf.add_widget(boxed, 999.0).unwrap(), 1);
+        tf.move_widget(0, 10.0, -10.0).unwrap();
+        let at = |tf: &TransferFunction, v: f32, g: f32| tf.tf2d.as_ref().unwrap().eval(v, g, |x| x)[3];
+        // The apex moved to 60 and the cut to 0 (gradients stay ≥ 0); the top to 35.
+        assert!((at(&tf, 60.0, 35.0) - 0.5).abs() < 1e-6);
+        assert_eq!(at(&tf, 50.0, 2.0), 0.0);
+        // A bad widget or a gradient opacity beside the 2D function is refused.
+        let before = tf.clone();
+        let bad = Widget::Gaussian { value: 0.0, gradient: 1.0, sigma: [0.0, 1.0], color: [1.0; 3], opacity: 0.5 };
+        assert!(tf.add_widget(bad, 80.0).is_err());
+        assert!(tf.move_widget(7, 1.0, 1.0).is_err());
+        assert_eq!(tf, before);
+        tf.gradient_opacity = vec![[0.0, 1.0]];
+        assert!(tf.validate().is_err());
+        tf.gradient_opacity.clear();
+        // Window/level moves the widgets with the points and scales widths.
+        tf.set_window_level(200.0, 100.0).unwrap();
+        match &tf.tf2d.as_ref().unwrap().widgets[0] {
+            Widget::Triangle { value, width, .. } => {
+                assert!((value - 120.0).abs() < 1e-3 && (width - 40.0).abs() < 1e-3)
+            }
+            w => panic!("{w:?}"),
+        }
+        assert_eq!(TransferFunction::from_json(&tf.to_json()).unwrap(), tf);
+        tf.remove_widget(1).unwrap();
+        tf.remove_widget(0).unwrap();
+        assert_eq!(tf.tf2d, None, "removing the last widget returns to 1D");
     }
 
     #[test]

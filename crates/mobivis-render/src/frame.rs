@@ -83,7 +83,7 @@ pub fn render_volume_frame(
     gpu: &Gpu,
     caster: &VolumeRaycaster,
     vol: &VolumeTexture,
-    lut: &wgpu::Buffer,
+    lut: &crate::volume::TransferTables,
     settings: &RaycastSettings,
     target: &OffscreenTarget,
 ) -> Result<FrameStats, GpuError> {
@@ -98,7 +98,7 @@ pub fn render_volume_frame_skipping(
     gpu: &Gpu,
     caster: &VolumeRaycaster,
     vol: &VolumeTexture,
-    lut: &wgpu::Buffer,
+    lut: &crate::volume::TransferTables,
     settings: &RaycastSettings,
     skip: Option<&crate::volume::SkipTexture>,
     target: &OffscreenTarget,
@@ -112,7 +112,7 @@ pub struct VolumeInputs<'a> {
     /// The volume.
     pub vol: &'a VolumeTexture,
     /// Its transfer-function table ([`VolumeRaycaster::lut_table`]).
-    pub lut: &'a wgpu::Buffer,
+    pub lut: &'a crate::volume::TransferTables,
     /// Empty-space skipping, where on.
     pub skip: Option<&'a crate::volume::SkipTexture>,
     /// Opaque geometry to composite with, where there is some.

@@ -324,6 +324,14 @@ impl GpuVolume {
                 if !s.clip.is_none() {
                     return Err(bad("--crop and --clip need the ray caster (--path auto, 3d or mosaic)"));
                 }
+                if s.mode == mobivis_data::RenderMode::Composite
+                    && (s.tf.tf2d.is_some() || !s.tf.gradient_opacity.is_empty())
+                {
+                    return Err(bad(
+                        "the transfer function's gradient opacity or 2D function (tf2d) needs the ray caster \
+                         (--path auto, 3d or mosaic)",
+                    ));
+                }
                 r.render(gpu, v, s, target)?
             }
         })
@@ -421,7 +429,7 @@ const MIN_EMPTY_FRACTION: f64 = 0.1;
 /// What a frame binds besides the volume: the transfer-function table and
 /// the brick occupancy of empty-space skipping.
 pub(crate) struct FrameInputs {
-    pub(crate) lut: mobivis_gpu::wgpu::Buffer,
+    pub(crate) lut: mobivis_render::volume::TransferTables,
     pub(crate) skip: Option<SkipTexture>,
     pub(crate) occupancy: Option<Vec<u8>>,
     /// Milliseconds the occupancy took to rebuild from the grid.

@@ -14,7 +14,7 @@ pub(crate) struct ViewArgs {
     #[arg(long, default_value = "composite", value_parser = parse_mode)]
     pub(crate) mode: RenderMode,
     /// Transfer-function preset (ct-bone, ct-soft-tissue, ct-lung, ct-muscle, ct-aaa, ct-cardiac, ct-chest-contrast,
-    /// ct-coronary, mr-default, mr-angio, mr-t2-brain, mip-grey, vtk-wavelet; sources in each preset file).
+    /// ct-coronary, mr-default, mr-angio, mr-t2-brain, mip-grey, vtk-wavelet, ct-boundaries-2d (a 2D value × gradient function); sources in each preset file).
     #[arg(long, conflicts_with = "tf")]
     pub(crate) preset: Option<String>,
     /// Transfer function JSON file (see the README for the format).

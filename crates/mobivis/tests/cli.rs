@@ -1206,3 +1206,52 @@ fn bench_volume_drag_meets_the_target_and_converges() {
     assert!(s["psnr_vs_full_quality"].as_f64().is_some_and(|v| v >= 40.0), "{s}");
     assert!(s["psnr_vs_reference"].as_f64().is_some_and(|v| v >= 35.0), "{s}");
 }
+
+#[test]
+fn a_2d_transfer_function_file_renders_saves_back_and_bad_widgets_exit_2() {
+    let dir = scratch("tf2d");
+    let (out, saved) = (dir.join("out.png"), dir.join("saved.json"));
+    let ball = ball_nrrd(&dir);
+    let ball = ball.to_str().unwrap();
+    // The ball's values fall from 255 at the centre to 0: a box over its
+    // bright core at low gradients only, in normalized units.
+    let tf = |widget: &str| {
+        format!(
+            r#"{{"name":"core","units":"normalized","shade":false,"color":[[0,1,1,1]],"opacity":[[0,0]],
+                "tf2d":{{"gradient_max":100,"widgets":[{widget}]}}}}"#
+        )
+    };
+    let good = dir.join("good.json");
+    std::fs::write(&good, tf(r#"{"shape":"box","value":[0.5,1],"gradient":[0,100],"color":[1,0.5,0],"opacity":0.5}"#))
+        .unwrap();
+    let base = ["render", "volume", ball, "--cpu", "--view", "+z", "--ortho", "--no-jitter"];
+    let args = ["--tf", good.to_str().unwrap(), "--save-tf", saved.to_str().unwrap(), "-o", out.to_str().unwrap()];
+    let o = mobivis(&[&base[..], &args].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let img = image::open(&out).unwrap().to_rgba8();
+    let centre = img.get_pixel(img.width() / 2, img.height() / 2);
+    // The 1D opacity is 0 everywhere: only the 2D box can draw, orange.
+    assert!(centre[0] > 100 && centre[2] < 10, "centre {centre:?}");
+    let back = mobivis_data::TransferFunction::from_json(&std::fs::read_to_string(&saved).unwrap()).unwrap();
+    let orig = mobivis_data::TransferFunction::from_json(&std::fs::read_to_string(&good).unwrap()).unwrap();
+    assert_eq!(back.tf2d, orig.tf2d);
+    std::fs::remove_file(&out).unwrap();
+    let bad = dir.join("bad.json");
+    for widget in [
+        r#"{"shape":"box","value":[1,0.5],"gradient":[0,100],"color":[1,0.5,0],"opacity":0.5}"#,
+        r#"{"shape":"triangle","value":0.5,"width":0,"gradient":[0,100],"color":[1,1,1],"opacity":0.5}"#,
+        r#"{"shape":"blob","value":0.5,"color":[1,1,1],"opacity":0.5}"#,
+        r#"{"shape":"box","value":[0,1],"gradient":[0,100],"color":[1,1,1],"opacity":0.5,"extra":1}"#,
+    ] {
+        std::fs::write(&bad, tf(widget)).unwrap();
+        assert_bad_input(&[&base[..], &["--tf", bad.to_str().unwrap(), "-o", out.to_str().unwrap()]].concat(), &out);
+    }
+    // The slice paths have no gradient: they refuse, before writing.
+    if has_gpu() {
+        let o = out.to_str().unwrap();
+        assert_bad_input(
+            &["render", "volume", ball, "--preset", "ct-boundaries-2d", "--path", "slices2d", "-o", o],
+            &out,
+        );
+    }
+}

@@ -115,6 +115,7 @@ pub fn raycast_wgsl(mosaic: bool) -> String {
         backdrop: true,
         rgb: true,
         gradop: true,
+        tf2d: false,
     })
 }
 
@@ -141,6 +142,8 @@ pub struct Variant {
     pub rgb: bool,
     /// Composite multiplies opacity by the transfer function's gradient opacity.
     pub gradop: bool,
+    /// Composite reads the 2D transfer function (value × gradient magnitude).
+    pub tf2d: bool,
 }
 
 impl Variant {
@@ -150,6 +153,7 @@ impl Variant {
             mosaic: matches!(vol.layout, VolumeLayout::Mosaic(_)),
             rgb: matches!(vol.texel_format, TexelFormat::Block(c) if c.is_rgb()),
             gradop: settings.mode == mobivis_data::RenderMode::Composite && !settings.tf.gradient_opacity.is_empty(),
+            tf2d: settings.mode == mobivis_data::RenderMode::Composite && settings.tf.tf2d.is_some(),
             mode: settings.mode.index(),
             shade: settings.tf.shade && settings.mode == mobivis_data::RenderMode::Composite,
             skip: skip && matches!(settings.mode, mobivis_data::RenderMode::Composite | mobivis_data::RenderMode::Iso),
@@ -166,7 +170,8 @@ pub fn raycast_wgsl_variant(v: Variant) -> String {
     let at = RAYCAST_WGSL.find("@group(0) @binding(2)").unwrap_or(0);
     format!(
         "const MODE: u32 = {}u;\nconst SHADE: bool = {};\nconst SKIP: bool = {};\nconst CLIP: bool = {};\n\
-         const BACKDROP: bool = {};\nconst RGB: bool = {};\nconst GRADOP: bool = {};\n{}{sample}\n{}",
+         const BACKDROP: bool = {};\nconst RGB: bool = {};\nconst GRADOP: bool = {};\nconst TF2D: bool = {};\n\
+         {}{sample}\n{}",
         v.mode,
         v.shade,
         v.skip,
@@ -174,6 +179,7 @@ pub fn raycast_wgsl_variant(v: Variant) -> String {
         v.backdrop,
         v.rgb,
         v.gradop,
+        v.tf2d,
         &RAYCAST_WGSL[..at],
         &RAYCAST_WGSL[at..]
     )
@@ -357,23 +363,65 @@ impl SkipTexture {
     }
 }
 
-/// The transfer-function table of `settings` over the value `range`: a
-/// uniform buffer of [`LUT_SIZE`] RGBA `f32` entries (16 KB, within every
-/// tier's uniform-buffer limit). Read as an array — two loads and a lerp
-/// per sample, the CPU twin's `lut_lookup` exactly — it costs software
-/// rasterizers 12 % less per frame than two texel fetches (llvmpipe, the VTK
-/// wavelet at 900²).
-pub(crate) fn lut_table(gpu: &Gpu, range: (f32, f32), settings: &RaycastSettings) -> Result<wgpu::Buffer, GpuError> {
+/// The transfer function of a frame on the GPU ([`lut_table`]).
+#[derive(Debug)]
+pub struct TransferTables {
+    /// The 1D table: a uniform buffer of [`LUT_SIZE`] RGBA `f32` entries
+    /// (16 KB, within every tier's uniform-buffer limit). Read as an array —
+    /// two loads and a lerp per sample, the CPU twin's `lut_lookup` exactly —
+    /// it costs software rasterizers 12 % less per frame than two texel
+    /// fetches (llvmpipe, the VTK wavelet at 900²).
+    pub lut: wgpu::Buffer,
+    /// The 2D function's table ([`mobivis_data::transfer2d::Table2d`]):
+    /// RGBA32F premultiplied, value along x, gradient magnitude along y,
+    /// read with four `textureLoad`s and the CPU twin's lerps; 2×2 and
+    /// unused without a 2D function.
+    pub table2d: wgpu::Texture,
+    /// The 2D table's gradient magnitude of its top row (0 without one).
+    pub gradient_max: f32,
+}
+
+/// The transfer-function tables of `settings` over the value `range`.
+pub(crate) fn lut_table(gpu: &Gpu, range: (f32, f32), settings: &RaycastSettings) -> Result<TransferTables, GpuError> {
     use wgpu::util::DeviceExt;
     let lut = settings.lut(range);
     let entries: Vec<f32> = lut.iter().flatten().copied().collect();
-    gpu.scoped("transfer-function table", || {
+    let lut = gpu.scoped("transfer-function table", || {
         gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("transfer-function table"),
             contents: bytemuck::cast_slice(&entries),
             usage: wgpu::BufferUsages::UNIFORM,
         })
-    })
+    })?;
+    let t2 = settings.table2d(range);
+    let (w, h, texels, gradient_max) = match &t2 {
+        Some(t) => (t.values as u32, t.gradients as u32, t.rgba.clone(), t.gradient_max),
+        None => (2, 2, vec![[0.0f32; 4]; 4], 0.0),
+    };
+    let max = gpu.capabilities().max_texture_2d;
+    if w > max || h > max {
+        return Err(GpuError::Unsupported(format!("a {w}×{h} 2D transfer-function table exceeds {max}²")));
+    }
+    let size = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
+    let table2d = gpu.scoped("2D transfer-function table", || {
+        gpu.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("2D transfer-function table"),
+            size,
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        })
+    })?;
+    gpu.queue.write_texture(
+        table2d.as_image_copy(),
+        bytemuck::cast_slice(&texels),
+        wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(w * 16), rows_per_image: None },
+        size,
+    );
+    Ok(TransferTables { lut, table2d, gradient_max })
 }
 
 /// A clamp-to-edge bilinear sampler.
@@ -403,15 +451,17 @@ fn bind_layout(gpu: &Gpu, mosaic: bool) -> wgpu::BindGroupLayout {
             texture_entry(5, wgpu::TextureViewDimension::D2),
             texture_entry_unfilterable(7, wgpu::TextureViewDimension::D2),
             texture_entry_unfilterable(8, wgpu::TextureViewDimension::D2),
+            texture_entry_unfilterable(9, wgpu::TextureViewDimension::D2),
         ],
     })
 }
 
 fn pipeline(gpu: &Gpu, v: Variant, layout: &wgpu::BindGroupLayout) -> wgpu::RenderPipeline {
     let what = format!(
-        "{}, mode {}{}{}{}{}",
+        "{}, mode {}{}{}{}{}{}",
         if v.mosaic { "mosaic" } else { "3D texture" },
         v.mode,
+        if v.tf2d { ", 2D transfer function" } else { "" },
         if v.shade { ", shaded" } else { "" },
         if v.skip { ", skipping" } else { "" },
         if v.clip { ", clipped" } else { "" },
@@ -507,14 +557,14 @@ impl VolumeRaycaster {
         }
     }
 
-    /// Uploads the transfer-function table of `settings` for `vol` (a uniform
-    /// buffer of [`LUT_SIZE`] RGBA `f32` entries).
+    /// Uploads the transfer-function tables of `settings` for `vol` (the 1D
+    /// table and, where the function has one, the 2D table).
     pub fn lut_table(
         &self,
         gpu: &Gpu,
         vol: &VolumeTexture,
         settings: &RaycastSettings,
-    ) -> Result<wgpu::Buffer, GpuError> {
+    ) -> Result<TransferTables, GpuError> {
         lut_table(gpu, vol.range, settings)
     }
 
@@ -524,7 +574,7 @@ impl VolumeRaycaster {
         &self,
         gpu: &Gpu,
         vol: &VolumeTexture,
-        lut: &wgpu::Buffer,
+        lut: &TransferTables,
         settings: &RaycastSettings,
     ) -> Result<RaycastBind, GpuError> {
         self.bind_skipping(gpu, vol, lut, settings, None)
@@ -536,7 +586,7 @@ impl VolumeRaycaster {
         &self,
         gpu: &Gpu,
         vol: &VolumeTexture,
-        lut: &wgpu::Buffer,
+        lut: &TransferTables,
         settings: &RaycastSettings,
         skip: Option<&SkipTexture>,
     ) -> Result<RaycastBind, GpuError> {
@@ -550,12 +600,23 @@ impl VolumeRaycaster {
         &self,
         gpu: &Gpu,
         vol: &VolumeTexture,
-        lut: &wgpu::Buffer,
+        lut: &TransferTables,
         settings: &RaycastSettings,
         skip: Option<&SkipTexture>,
         backdrop: Option<&BackdropTexture>,
     ) -> Result<RaycastBind, GpuError> {
         let mut params = params(vol, settings);
+        if settings.mode == mobivis_data::RenderMode::Composite && settings.tf.tf2d.is_some() {
+            let size = lut.table2d.size();
+            if lut.gradient_max <= 0.0 {
+                return Err(GpuError::Unsupported(
+                    "the transfer function has a 2D table but the tables bound were made without it".into(),
+                ));
+            }
+            params.gradop[1] = lut.gradient_max;
+            params.gradop[2] = size.width as f32;
+            params.gradop[3] = size.height as f32;
+        }
         if backdrop.is_some() {
             params.clip[2] = 1.0;
         }
@@ -564,6 +625,7 @@ impl VolumeRaycaster {
             t.create_view(&wgpu::TextureViewDescriptor { label: Some(label), ..Default::default() })
         };
         let (bd_depth, bd_color) = (view(&bd.depth, "backdrop depth view"), view(&bd.color, "backdrop colour view"));
+        let table2d = view(&lut.table2d, "2D transfer-function view");
         if let Some(sk) = skip {
             let [x, y, z] = sk.bricks;
             params.skip = [x as f32, y as f32, z as f32, 1.0];
@@ -589,10 +651,11 @@ impl VolumeRaycaster {
                     wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&vol.view) },
                     wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.volume_sampler) },
-                    wgpu::BindGroupEntry { binding: 3, resource: lut.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: lut.lut.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&occ_view) },
                     wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::TextureView(&bd_depth) },
                     wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(&bd_color) },
+                    wgpu::BindGroupEntry { binding: 9, resource: wgpu::BindingResource::TextureView(&table2d) },
                 ],
             })
         })?;
@@ -687,7 +750,8 @@ pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
         crop_lo: s.clip.crop.map_or([0.0; 4], |(lo, _)| v4(lo, 0.0)),
         crop_hi: s.clip.crop.map_or([0.0; 4], |(_, hi)| v4(hi, 0.0)),
         planes: std::array::from_fn(|i| s.clip.planes.get(i).map_or([0.0; 4], |pl| v4(pl.normal, pl.offset))),
-        gradop: [gradop.as_ref().map_or(1.0, |g| g.1), 0.0, 0.0, 0.0],
+        // y, z, w: the 2D table's top gradient and size (bind_with sets them).
+        gradop: [gradop.as_ref().map_or(1.0, |g| g.1), 1.0, 2.0, 2.0],
         gradop_table: std::array::from_fn(|i| std::array::from_fn(|k| gradop.as_ref().map_or(1.0, |g| g.0[4 * i + k]))),
     }
 }
@@ -698,10 +762,10 @@ mod tests {
     fn raycast_shader_validates_with_naga() {
         for mosaic in [false, true] {
             for mode in 0..5 {
-                for k in 0..64u32 {
+                for k in 0..128u32 {
                     let (shade, skip, clip, backdrop) = (k & 1 != 0, k & 2 != 0, k & 4 != 0, k & 8 != 0);
-                    let (rgb, gradop) = (k & 16 != 0, k & 32 != 0);
-                    let v = super::Variant { mosaic, mode, shade, skip, clip, backdrop, rgb, gradop };
+                    let (rgb, gradop, tf2d) = (k & 16 != 0, k & 32 != 0, k & 64 != 0);
+                    let v = super::Variant { mosaic, mode, shade, skip, clip, backdrop, rgb, gradop, tf2d };
                     crate::validate_wgsl(&super::raycast_wgsl_variant(v), &format!("{v:?}"));
                 }
             }

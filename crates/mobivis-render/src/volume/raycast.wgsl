@@ -3,7 +3,8 @@
 // `SHADE` (composite shades with the gradient), `SKIP` (rays read the brick
 // occupancy), `CLIP` (a crop box or planes), `BACKDROP` (opaque geometry),
 // `RGB` (RGB block texels: the value is the channels' mean), `GRADOP`
-// (opacity times the gradient opacity, a value × gradient-magnitude function).
+// (opacity times the gradient opacity, a value × gradient-magnitude function),
+// `TF2D` (colour and opacity from the 2D transfer-function table).
 // Software rasterizers run a branch's body for every lane when a uniform
 // says no lane takes it, so what a frame does not use is compiled out. The math
 // is documented in mobivis_data::raycast and mirrored by the CPU reference
@@ -37,7 +38,7 @@ struct Params {
     crop_lo: vec4f,    // xyz crop box min (volume frame)
     crop_hi: vec4f,    // xyz crop box max
     planes: array<vec4f, 6>, // xyz unit normal, w offset: keeps dot(n, p) >= w
-    gradop: vec4f,     // x largest gradient magnitude of the gradient-opacity table
+    gradop: vec4f,     // x largest gradient magnitude of the gradient-opacity table; 2D table: y top gradient, zw size
     gradop_table: array<vec4f, 64>, // 256 gradient-opacity factors, four per vec4
 };
 
@@ -53,6 +54,10 @@ struct Params {
 // the view direction and colour, read at the nearest texel.
 @group(0) @binding(7) var backdrop_depth: texture_2d<f32>;
 @group(0) @binding(8) var backdrop_color: texture_2d<f32>;
+
+// The 2D transfer function (mobivis_data::transfer2d::Table2d): RGBA
+// premultiplied by opacity, value along x, gradient magnitude along y.
+@group(0) @binding(9) var tf2d_table: texture_2d<f32>;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4f {
@@ -119,7 +124,11 @@ fn gradient(pos: vec3f) -> vec3f {
 }
 
 fn shade(rgb: vec3f, pos: vec3f, dir: vec3f) -> vec3f {
-    let g = gradient(pos);
+    return shade_with(rgb, gradient(pos), dir);
+}
+
+// `shade` with the gradient at the sample given.
+fn shade_with(rgb: vec3f, g: vec3f, dir: vec3f) -> vec3f {
     let len = length(g);
     if (len <= p.spacing.w) {
         return rgb;
@@ -153,6 +162,23 @@ fn gradient_opacity(pos: vec3f) -> f32 {
     let a = p.gradop_table[k / 4u][k % 4u];
     let b = p.gradop_table[(k + 1u) / 4u][(k + 1u) % 4u];
     return mix(a, b, x - i);
+}
+
+// The 2D table at u in [0, 1] over the value range and gradient magnitude
+// g: four texels and two lerps, then the colour divided by the opacity
+// (the CPU twin is Table2d::lookup).
+fn tf2d_at(u: f32, g: f32) -> vec4f {
+    let n = p.gradop.zw;
+    let x = clamp(u, 0.0, 1.0) * (n.x - 1.0);
+    let y = clamp(g / p.gradop.y, 0.0, 1.0) * (n.y - 1.0);
+    let i = min(floor(x), n.x - 2.0);
+    let k = min(floor(y), n.y - 2.0);
+    let c = vec2i(i32(i), i32(k));
+    let lo = mix(textureLoad(tf2d_table, c, 0), textureLoad(tf2d_table, c + vec2i(1, 0), 0), x - i);
+    let hi = mix(textureLoad(tf2d_table, c + vec2i(0, 1), 0), textureLoad(tf2d_table, c + vec2i(1, 1), 0), x - i);
+    let e = mix(lo, hi, y - k);
+    let inv = select(0.0, 1.0 / e.a, e.a > 0.0);
+    return vec4f(e.rgb * inv, e.a);
 }
 
 fn window(v: f32) -> f32 {
@@ -309,7 +335,17 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 continue;
             }
             k++;
-            var e = lut_at_u(sample_scaled(tc0 + tcd * t) * ua + ub);
+            let u = sample_scaled(tc0 + tcd * t) * ua + ub;
+            // A 2D function reads its table at the gradient magnitude (the
+            // gradient then also shades).
+            var g = vec3f(0.0);
+            var e: vec4f;
+            if (TF2D) {
+                g = gradient(pos);
+                e = tf2d_at(u, length(g));
+            } else {
+                e = lut_at_u(u);
+            }
             if (GRADOP) {
                 e.a *= gradient_opacity(pos);
             }
@@ -322,7 +358,12 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     break;
                 }
             } else if (e.a > 0.0) {
-                let rgb = shade(e.rgb, pos, dir);
+                var rgb: vec3f;
+                if (TF2D) {
+                    rgb = shade_with(e.rgb, g, dir);
+                } else {
+                    rgb = shade(e.rgb, pos, dir);
+                }
                 c += (1.0 - a) * e.a * rgb;
                 a += (1.0 - a) * e.a;
                 if (a >= 0.99) {

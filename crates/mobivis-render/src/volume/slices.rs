@@ -339,6 +339,13 @@ impl SliceRenderer {
                 )));
             }
         };
+        if mode == 0 && (s.tf.tf2d.is_some() || !s.tf.gradient_opacity.is_empty()) {
+            return Err(GpuError::Unsupported(
+                "gradient opacity and 2D transfer functions need the ray caster: slices have no gradient \
+                 (--path auto, 3d or mosaic)"
+                    .into(),
+            ));
+        }
         let main = vol.main();
         let rp = s.camera.ray_params(s.width, s.height);
         let (tex, polys, order, normal, spacing, label) = match vol {
@@ -364,7 +371,7 @@ impl SliceRenderer {
             mpr_up: [0.0; 4],
         };
         let lut = lut_table(gpu, tex.range, s)?;
-        let (bind, pipes) = self.bind(gpu, tex, &lut, &p, &sp)?;
+        let (bind, pipes) = self.bind(gpu, tex, &lut.lut, &p, &sp)?;
         let tris: Vec<[f32; 3]> = polys.iter().flat_map(|q| q.triangles()).flatten().map(|v| v.to_array()).collect();
         use wgpu::util::DeviceExt;
         let buffer = |label: &str, v: &[[f32; 3]]| {
@@ -439,7 +446,7 @@ impl SliceRenderer {
             mpr_up: v4(plane.up, plane.height as f32),
         };
         let lut = lut_table(gpu, tex.range, &s)?;
-        let (bind, pipes) = self.bind(gpu, tex, &lut, &p, &sp)?;
+        let (bind, pipes) = self.bind(gpu, tex, &lut.lut, &p, &sp)?;
         let (passes, wall_ms) = one_pass(gpu, target, "MPR plane", "mpr", |pass| {
             pass.set_pipeline(&pipes.mpr);
             pass.set_bind_group(0, &bind, &[]);
