@@ -6,7 +6,7 @@ use mobivis_data::bricks::BrickGrid;
 use mobivis_data::raycast::{
     Backdrop, LUT_SIZE, gradient_epsilon, intersect_box, sample_count, sample_offset, samples_in,
 };
-use mobivis_data::transfer::lut_lookup;
+use mobivis_data::transfer::{AnalyticTf, lut_lookup};
 use mobivis_data::transfer2d::Table2d;
 use mobivis_data::{RaycastSettings, RenderMode, Volume};
 use rayon::prelude::*;
@@ -49,6 +49,8 @@ struct Ctx<'a> {
     gradient_table: Option<(Vec<f32>, f32)>,
     /// The 2D transfer function's table (it replaces `lut` in composite).
     table2d: Option<Table2d>,
+    /// The transfer function in closed form (it replaces `lut` in composite).
+    analytic: Option<AnalyticTf>,
 }
 
 /// Empty-space skipping for [`render_skipping`]: a brick grid and the
@@ -191,7 +193,10 @@ impl Ctx<'_> {
                             let g = self.gradient(p);
                             (t.lookup(u, g.length()), Some(g))
                         }
-                        None => (lut_lookup(&self.lut, u), None),
+                        None => match &self.analytic {
+                            Some(a) => (a.eval(u), None),
+                            None => (lut_lookup(&self.lut, u), None),
+                        },
                     };
                     if self.gradient_table.is_some() {
                         e[3] *= self.gradient_opacity(p);
@@ -312,6 +317,7 @@ pub fn render_with(
         backdrop,
         gradient_table: settings.tf.gradient_table(),
         table2d: settings.table2d(range),
+        analytic: settings.analytic(range),
     };
     debug_assert_eq!(ctx.lut.len(), LUT_SIZE);
     let (w, h) = (settings.width, settings.height);

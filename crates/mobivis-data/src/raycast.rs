@@ -9,6 +9,11 @@
 //! - A ray enters at `t0 = max(t_near, 0)`, leaves at `t1`; it takes
 //!   `n = floor((t1 − t0) / step + 0.5)` samples at `t0 + (k + j) · step`,
 //!   `j = 0.5` or, with jitter, a per-pixel hash in `[0, 1)` ([`jitter`]).
+//! - A sample's colour and opacity: the transfer function in closed form
+//!   (`transfer::AnalyticTf`, at most `MAX_ANALYTIC_POINTS` points), else
+//!   its lookup table ([`LUT_SIZE`] entries, linear between them), at
+//!   `u = (v − lo) / (hi − lo)` over the value range; a 2D function reads
+//!   its table at `u` and the gradient magnitude (`transfer2d`).
 //! - Composite: front-to-back `C += (1 − A)·a·c`, `A += (1 − A)·a`, stop at
 //!   `A ≥ 0.99`; `c` is shaded with two-sided Blinn–Phong from a headlight
 //!   when the transfer function asks for shading and the central-difference
@@ -139,6 +144,17 @@ impl RaycastSettings {
     /// The lookup table for a volume of value range `range`.
     pub fn lut(&self, range: (f32, f32)) -> Vec<[f32; 4]> {
         self.tf.lut(range, LUT_SIZE, self.step_voxels)
+    }
+
+    /// The transfer function in closed form for a volume of value range
+    /// `range`, where composite evaluates it so (at most
+    /// [`crate::transfer::MAX_ANALYTIC_POINTS`] points, no 2D function);
+    /// else the lookup table serves.
+    pub fn analytic(&self, range: (f32, f32)) -> Option<crate::transfer::AnalyticTf> {
+        if self.mode != RenderMode::Composite {
+            return None;
+        }
+        self.tf.analytic(range, self.step_voxels)
     }
 
     /// The 2D transfer-function table ([`crate::transfer2d`]) for a volume

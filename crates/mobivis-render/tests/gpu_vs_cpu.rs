@@ -320,3 +320,53 @@ fn real_volumes_render_through_the_mosaic_without_downsampling() {
         }
     }
 }
+
+/// `tf` with opacity points added on its own lines (the same function) until
+/// it has more than the closed form takes: it goes through the table.
+fn same_function_through_the_table(
+    tf: &mobivis_data::TransferFunction,
+    range: (f32, f32),
+) -> mobivis_data::TransferFunction {
+    let mut t = tf.clone();
+    let n = mobivis_data::transfer::MAX_ANALYTIC_POINTS + 1;
+    for i in 0..n {
+        let u = (i as f32 + 0.5) / n as f32;
+        let x = match t.units {
+            mobivis_data::transfer::TfUnits::Value => range.0 + u * (range.1 - range.0),
+            mobivis_data::transfer::TfUnits::Normalized => u,
+        };
+        let a = tf.eval(range.0 + u * (range.1 - range.0), range)[3];
+        t.add_opacity_point(x, a).unwrap();
+    }
+    t
+}
+
+#[test]
+fn the_closed_form_and_the_table_draw_the_same_composite() {
+    // Small functions are evaluated in closed form, large ones through the
+    // table: the same function both ways agrees on the CPU (≥ 45 dB: the
+    // table rounds to its entries), and the GPU's table path matches the
+    // CPU's (≥ 35 dB, as every mode).
+    let vol = synthetic::shepp_logan(40);
+    let orbit = Orbit { azimuth_deg: 35.0, elevation_deg: 20.0, distance: 1.0 };
+    let cam = Camera::orbit(vol.anatomical_axes(), vol.extent(), orbit, false, 1.0);
+    for shade in [false, true] {
+        let mut closed = settings(&vol, RenderMode::Composite, cam, 64, true);
+        closed.tf.shade = shade;
+        assert!(closed.analytic(vol.range()).is_some(), "the test function fits the closed form");
+        let mut table = closed.clone();
+        table.tf = same_function_through_the_table(&closed.tf, vol.range());
+        assert!(table.analytic(vol.range()).is_none(), "the padded function needs the table");
+        let (a, b) = (mobivis_bake::raycast::render(&vol, &closed), mobivis_bake::raycast::render(&vol, &table));
+        let psnr = psnr_rgb8(&a, &b);
+        eprintln!("closed form vs table (CPU), shade {shade}: {psnr:.1} dB");
+        assert!(psnr >= 45.0, "shade {shade}: the closed form and the table differ: {psnr:.1} dB");
+        let Some(gpu) = test_gpu() else { return };
+        let Some(caster) = caster(&gpu) else { return };
+        for path in paths(&gpu) {
+            let name = format!("table-shade-{shade}-{path:?}");
+            let psnr = compare(&gpu, &caster, &name, &vol, &table, path);
+            assert!(psnr >= PSNR_MIN, "{name}: PSNR {psnr:.1} < {PSNR_MIN}");
+        }
+    }
+}

@@ -17,7 +17,7 @@ use bytemuck::{Pod, Zeroable};
 use mobivis_data::RaycastSettings;
 use mobivis_data::gpu_volume::TexelFormat;
 use mobivis_data::raycast::{Backdrop, LUT_SIZE, MAX_CLIP_PLANES, gradient_epsilon};
-use mobivis_data::transfer::GRADIENT_TABLE_SIZE;
+use mobivis_data::transfer::{GRADIENT_TABLE_SIZE, MAX_ANALYTIC_POINTS};
 use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
 
 use crate::fullscreen::{fullscreen_pipeline, sampler_entry, texture_entry, texture_entry_unfilterable, uniform_entry};
@@ -116,6 +116,8 @@ pub fn raycast_wgsl(mosaic: bool) -> String {
         rgb: true,
         gradop: true,
         tf2d: false,
+        pieces: None,
+        correct: true,
     })
 }
 
@@ -144,16 +146,27 @@ pub struct Variant {
     pub gradop: bool,
     /// Composite reads the 2D transfer function (value × gradient magnitude).
     pub tf2d: bool,
+    /// Composite evaluates the transfer function in closed form
+    /// ([`mobivis_data::transfer::AnalyticTf`]) instead of reading the table:
+    /// its colour and opacity piece counts, unrolled into the shader
+    /// (uniform reads at constant offsets; a loop over a uniform array cost
+    /// llvmpipe a per-lane gather per piece, slower than the table).
+    pub pieces: Option<(u8, u8)>,
+    /// The closed form corrects opacity for a step other than one voxel.
+    pub correct: bool,
 }
 
 impl Variant {
     /// The variant a frame of `settings` on a volume of `layout` takes.
     pub fn of(vol: &VolumeTexture, settings: &RaycastSettings, skip: bool, backdrop: bool) -> Self {
+        let pieces = settings.analytic(vol.range).map(|a| (a.color.len() as u8, a.opacity.len() as u8));
         Variant {
             mosaic: matches!(vol.layout, VolumeLayout::Mosaic(_)),
             rgb: matches!(vol.texel_format, TexelFormat::Block(c) if c.is_rgb()),
             gradop: settings.mode == mobivis_data::RenderMode::Composite && !settings.tf.gradient_opacity.is_empty(),
             tf2d: settings.mode == mobivis_data::RenderMode::Composite && settings.tf.tf2d.is_some(),
+            pieces,
+            correct: pieces.is_some() && settings.step_voxels != 1.0,
             mode: settings.mode.index(),
             shade: settings.tf.shade && settings.mode == mobivis_data::RenderMode::Composite,
             skip: skip && matches!(settings.mode, mobivis_data::RenderMode::Composite | mobivis_data::RenderMode::Iso),
@@ -171,7 +184,7 @@ pub fn raycast_wgsl_variant(v: Variant) -> String {
     format!(
         "const MODE: u32 = {}u;\nconst SHADE: bool = {};\nconst SKIP: bool = {};\nconst CLIP: bool = {};\n\
          const BACKDROP: bool = {};\nconst RGB: bool = {};\nconst GRADOP: bool = {};\nconst TF2D: bool = {};\n\
-         {}{sample}\n{}",
+         const ANALYTIC: bool = {};\nconst CORRECT: bool = {};\n{}{sample}\n{}",
         v.mode,
         v.shade,
         v.skip,
@@ -180,9 +193,29 @@ pub fn raycast_wgsl_variant(v: Variant) -> String {
         v.rgb,
         v.gradop,
         v.tf2d,
+        v.pieces.is_some(),
+        v.correct,
         &RAYCAST_WGSL[..at],
         &RAYCAST_WGSL[at..]
-    )
+    ) + &closed_form_wgsl(v.pieces.unwrap_or((0, 0)))
+}
+
+/// `tf_closed_form(u)`, the CPU twin's `AnalyticTf::eval` unrolled for
+/// `(colour, opacity)` pieces (the uniform's `tf_cx`, `tf_cd`, `tf_a`).
+fn closed_form_wgsl((nc, na): (u8, u8)) -> String {
+    let mut f = String::from(
+        "\n// The transfer function in closed form at u (AnalyticTf::eval), unrolled.\n\
+         fn tf_closed_form(cf: ClosedForm, u0: f32) -> vec4f {\n    let u = clamp(u0, 0.0, 1.0);\n    \
+         var rgb = cf.base.rgb;\n    var a = cf.base.a;\n",
+    );
+    for i in 0..nc {
+        f += &format!("    rgb += clamp((u - cf.cx[{i}].x) * cf.cx[{i}].y, 0.0, 1.0) * cf.cd[{i}].rgb;\n");
+    }
+    for i in 0..na {
+        f += &format!("    a += clamp((u - cf.a[{i}].x) * cf.a[{i}].y, 0.0, 1.0) * cf.a[{i}].z;\n");
+    }
+    f + "    if (CORRECT) {\n        a = 1.0 - pow(max(1.0 - a, 0.0), cf.step);\n    }\n    \
+         return vec4f(rgb, a);\n}\n"
 }
 
 /// A ray-cast frame's bind group and the pipeline of its [`Variant`]
@@ -225,6 +258,11 @@ pub(crate) struct Params {
     planes: [[f32; 4]; MAX_CLIP_PLANES],
     gradop: [f32; 4],
     gradop_table: [[f32; 4]; GRADIENT_TABLE_SIZE / 4],
+    tf_base: [f32; 4],
+    tf_counts: [f32; 4],
+    tf_cx: [[f32; 4]; MAX_ANALYTIC_POINTS - 1],
+    tf_cd: [[f32; 4]; MAX_ANALYTIC_POINTS - 1],
+    tf_a: [[f32; 4]; MAX_ANALYTIC_POINTS - 1],
 }
 
 /// The fragment-shader ray caster: every mode of
@@ -698,6 +736,11 @@ impl VolumeRaycaster {
 
 pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
     let gradop = s.tf.gradient_table();
+    let analytic = s.analytic(vol.range);
+    let pieces = |f: &dyn Fn(&mobivis_data::transfer::AnalyticTf) -> &[mobivis_data::transfer::Piece],
+                  g: &dyn Fn(&mobivis_data::transfer::Piece) -> [f32; 4]| {
+        std::array::from_fn(|i| analytic.as_ref().and_then(|a| f(a).get(i)).map_or([0.0; 4], g))
+    };
     let rp = s.camera.ray_params(s.width, s.height);
     let ext = vol.extent;
     let d = vol.dims;
@@ -753,6 +796,13 @@ pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
         // y, z, w: the 2D table's top gradient and size (bind_with sets them).
         gradop: [gradop.as_ref().map_or(1.0, |g| g.1), 1.0, 2.0, 2.0],
         gradop_table: std::array::from_fn(|i| std::array::from_fn(|k| gradop.as_ref().map_or(1.0, |g| g.0[4 * i + k]))),
+        tf_base: analytic.as_ref().map_or([0.0; 4], |a| a.base),
+        tf_counts: analytic
+            .as_ref()
+            .map_or([0.0, 0.0, 1.0, 0.0], |a| [a.color.len() as f32, a.opacity.len() as f32, a.step_voxels, 0.0]),
+        tf_cx: pieces(&|a| &a.color, &|p| [p.x, p.inv, 0.0, 0.0]),
+        tf_cd: pieces(&|a| &a.color, &|p| [p.delta[0], p.delta[1], p.delta[2], 0.0]),
+        tf_a: pieces(&|a| &a.opacity, &|p| [p.x, p.inv, p.delta[0], 0.0]),
     }
 }
 
@@ -762,10 +812,24 @@ mod tests {
     fn raycast_shader_validates_with_naga() {
         for mosaic in [false, true] {
             for mode in 0..5 {
-                for k in 0..128u32 {
+                for k in 0..512u32 {
                     let (shade, skip, clip, backdrop) = (k & 1 != 0, k & 2 != 0, k & 4 != 0, k & 8 != 0);
                     let (rgb, gradop, tf2d) = (k & 16 != 0, k & 32 != 0, k & 64 != 0);
-                    let v = super::Variant { mosaic, mode, shade, skip, clip, backdrop, rgb, gradop, tf2d };
+                    let pieces = (k & 128 != 0).then_some(((k % 8) as u8, (k / 64 % 8) as u8));
+                    let correct = k & 256 != 0;
+                    let v = super::Variant {
+                        mosaic,
+                        mode,
+                        shade,
+                        skip,
+                        clip,
+                        backdrop,
+                        rgb,
+                        gradop,
+                        tf2d,
+                        pieces,
+                        correct,
+                    };
                     crate::validate_wgsl(&super::raycast_wgsl_variant(v), &format!("{v:?}"));
                 }
             }
@@ -776,7 +840,10 @@ mod tests {
     fn params_are_std140_sized() {
         assert_eq!(
             std::mem::size_of::<super::Params>(),
-            (24 + super::MAX_CLIP_PLANES + mobivis_data::transfer::GRADIENT_TABLE_SIZE / 4) * 16
+            (26 + super::MAX_CLIP_PLANES
+                + mobivis_data::transfer::GRADIENT_TABLE_SIZE / 4
+                + 3 * (super::MAX_ANALYTIC_POINTS - 1))
+                * 16
         );
     }
 }

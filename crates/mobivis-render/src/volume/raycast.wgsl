@@ -4,7 +4,10 @@
 // occupancy), `CLIP` (a crop box or planes), `BACKDROP` (opaque geometry),
 // `RGB` (RGB block texels: the value is the channels' mean), `GRADOP`
 // (opacity times the gradient opacity, a value × gradient-magnitude function),
-// `TF2D` (colour and opacity from the 2D transfer-function table).
+// `TF2D` (colour and opacity from the 2D transfer-function table), `ANALYTIC`
+// (the 1D function in closed form, a sum of clamped ramps, instead of the
+// table: `tf_closed_form(u)`, generated unrolled per piece count in mod.rs)
+// and `CORRECT` (its opacity corrected for a step other than a voxel).
 // Software rasterizers run a branch's body for every lane when a uniform
 // says no lane takes it, so what a frame does not use is compiled out. The math
 // is documented in mobivis_data::raycast and mirrored by the CPU reference
@@ -40,6 +43,11 @@ struct Params {
     planes: array<vec4f, 6>, // xyz unit normal, w offset: keeps dot(n, p) >= w
     gradop: vec4f,     // x largest gradient magnitude of the gradient-opacity table; 2D table: y top gradient, zw size
     gradop_table: array<vec4f, 64>, // 256 gradient-opacity factors, four per vec4
+    tf_base: vec4f,    // closed form (mobivis_data::transfer::AnalyticTf): RGBA below the first points
+    tf_counts: vec4f,  // x colour pieces, y opacity pieces, z step in voxels
+    tf_cx: array<vec4f, 7>, // colour pieces: x start (u), y 1 / length
+    tf_cd: array<vec4f, 7>, // colour pieces: rgb rise
+    tf_a: array<vec4f, 7>,  // opacity pieces: x start, y 1 / length, z rise
 };
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -179,6 +187,21 @@ fn tf2d_at(u: f32, g: f32) -> vec4f {
     let e = mix(lo, hi, y - k);
     let inv = select(0.0, 1.0 / e.a, e.a > 0.0);
     return vec4f(e.rgb * inv, e.a);
+}
+
+// The closed-form transfer function's constants (tf_closed_form, appended
+// per variant), read from the uniform once per ray: llvmpipe does not hoist
+// uniform loads out of the sample loop past its texture fetches.
+struct ClosedForm {
+    base: vec4f,
+    step: f32,
+    cx: array<vec4f, 7>,
+    cd: array<vec4f, 7>,
+    a: array<vec4f, 7>,
+};
+
+fn closed_form() -> ClosedForm {
+    return ClosedForm(p.tf_base, p.tf_counts.z, p.tf_cx, p.tf_cd, p.tf_a);
 }
 
 fn window(v: f32) -> f32 {
@@ -324,6 +347,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         // table coordinate of a texel, u = texel · ua + ub.
         let tc0 = (origin * p.inv_extent.xyz + 0.5) * tc_scale();
         let tcd = dir * p.inv_extent.xyz * tc_scale();
+        let cf = closed_form();
         let ua = p.value.x * p.value.w;
         let ub = (p.value.y - p.value.z) * p.value.w;
         for (var k = kr.x; k < kr.y;) {
@@ -343,6 +367,8 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             if (TF2D) {
                 g = gradient(pos);
                 e = tf2d_at(u, length(g));
+            } else if (ANALYTIC) {
+                e = tf_closed_form(cf, u);
             } else {
                 e = lut_at_u(u);
             }
