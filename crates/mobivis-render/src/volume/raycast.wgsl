@@ -131,6 +131,44 @@ fn gradient(pos: vec3f) -> vec3f {
     return vec3f(gx, gy, gz) * p.value.x / (2.0 * p.spacing.xyz);
 }
 
+// What the gradient and the shading read of the uniform, loaded once per
+// ray (llvmpipe reloads uniforms inside the sample loop at every texture
+// fetch): `gradient_at` and `shade_at` are `gradient` and `shade_with`
+// over them, the same math.
+struct GradConsts {
+    inv_extent: vec3f,
+    tc: vec3f,     // tc_scale()
+    texel: vec3f,  // 1 / dims, in scaled texture coordinates
+    scale: vec3f,  // value scale / (2 spacing)
+    eps: f32,
+    light: vec4f,
+};
+
+fn grad_consts() -> GradConsts {
+    let s = tc_scale();
+    return GradConsts(p.inv_extent.xyz, s, p.texel.xyz * s, p.value.x / (2.0 * p.spacing.xyz), p.spacing.w, p.light);
+}
+
+fn gradient_at(gc: GradConsts, pos: vec3f) -> vec3f {
+    let tc = (pos * gc.inv_extent + 0.5) * gc.tc;
+    let dx = vec3f(gc.texel.x, 0.0, 0.0);
+    let dy = vec3f(0.0, gc.texel.y, 0.0);
+    let dz = vec3f(0.0, 0.0, gc.texel.z);
+    let gx = sample_scaled(tc + dx) - sample_scaled(tc - dx);
+    let gy = sample_scaled(tc + dy) - sample_scaled(tc - dy);
+    let gz = sample_scaled(tc + dz) - sample_scaled(tc - dz);
+    return vec3f(gx, gy, gz) * gc.scale;
+}
+
+fn shade_at(gc: GradConsts, rgb: vec3f, g: vec3f, dir: vec3f) -> vec3f {
+    let len = length(g);
+    if (len <= gc.eps) {
+        return rgb;
+    }
+    let ndl = abs(dot(g / len, -dir));
+    return rgb * (gc.light.x + gc.light.y * ndl) + vec3f(gc.light.z * pow(ndl, gc.light.w));
+}
+
 fn shade(rgb: vec3f, pos: vec3f, dir: vec3f) -> vec3f {
     return shade_with(rgb, gradient(pos), dir);
 }
@@ -161,10 +199,10 @@ fn lut_at_u(u: f32) -> vec4f {
     return mix(a, b, x - i);
 }
 
-// The gradient-opacity factor at `pos`: the table over [0, gradop.x] read
+// The gradient-opacity factor at gradient magnitude `gmag`: the table over [0, gradop.x] read
 // with a lerp (the CPU twin is Ctx::gradient_opacity).
-fn gradient_opacity(pos: vec3f) -> f32 {
-    let x = clamp(length(gradient(pos)) / p.gradop.x, 0.0, 1.0) * 255.0;
+fn gradient_opacity(gmag: f32) -> f32 {
+    let x = clamp(gmag / p.gradop.x, 0.0, 1.0) * 255.0;
     let i = min(floor(x), 254.0);
     let k = u32(i);
     let a = p.gradop_table[k / 4u][k % 4u];
@@ -348,6 +386,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
         let tc0 = (origin * p.inv_extent.xyz + 0.5) * tc_scale();
         let tcd = dir * p.inv_extent.xyz * tc_scale();
         let cf = closed_form();
+        let gc = grad_consts();
         let ua = p.value.x * p.value.w;
         let ub = (p.value.y - p.value.z) * p.value.w;
         for (var k = kr.x; k < kr.y;) {
@@ -363,9 +402,11 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
             // A 2D function reads its table at the gradient magnitude (the
             // gradient then also shades).
             var g = vec3f(0.0);
+            if (TF2D || GRADOP) {
+                g = gradient_at(gc, pos);
+            }
             var e: vec4f;
             if (TF2D) {
-                g = gradient(pos);
                 e = tf2d_at(u, length(g));
             } else if (ANALYTIC) {
                 e = tf_closed_form(cf, u);
@@ -373,7 +414,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 e = lut_at_u(u);
             }
             if (GRADOP) {
-                e.a *= gradient_opacity(pos);
+                e.a *= gradient_opacity(length(g));
             }
             if (!SHADE) {
                 // Branchless: a transparent sample adds nothing.
@@ -384,12 +425,10 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                     break;
                 }
             } else if (e.a > 0.0) {
-                var rgb: vec3f;
-                if (TF2D) {
-                    rgb = shade_with(e.rgb, g, dir);
-                } else {
-                    rgb = shade(e.rgb, pos, dir);
+                if (!(TF2D || GRADOP)) {
+                    g = gradient_at(gc, pos);
                 }
+                let rgb = shade_at(gc, e.rgb, g, dir);
                 c += (1.0 - a) * e.a * rgb;
                 a += (1.0 - a) * e.a;
                 if (a >= 0.99) {
