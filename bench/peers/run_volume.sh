@@ -148,7 +148,8 @@ for r in rows[:4]:
     print(f'vtk p50 / {r["name"]} p50 = {ratio:.2f}: mobivis is {verdict}')
 for a, b in ((rows[1], rows[0]), (rows[3], rows[2])):
     print(f'{b["name"]}: {a["ms_p50"] / b["ms_p50"]:.2f}x lower frame time than {a["name"]}, '
-          f'{a["samples_per_frame"] / max(b["samples_per_frame"], 1):.2f}x fewer samples')
+          f'{a["samples_per_frame"] / max(b["samples_per_frame"], 1):.2f}x fewer samples, '
+          f'image max difference {b.get("max_diff_vs_noskip", "?")}/255')
 
 combined = {"bench": "volume", "adapter": gl.get("adapter"), "input": v.get("input"), "runs": rows}
 with open(sys.argv[4], "w") as fh:

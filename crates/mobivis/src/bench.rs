@@ -61,7 +61,8 @@ pub(crate) struct BenchVolumeArgs {
     #[arg(long)]
     pub(crate) no_skip: bool,
     /// Two runs, `mobivis/skip` and `mobivis/noskip`: frame times, and the samples the rays take at the first frame
-    /// (counted by the CPU twin), with and without empty-space skipping.
+    /// (counted by the CPU twin), with and without empty-space skipping, and the first frames' max difference
+    /// (`max_diff_vs_noskip` on `mobivis/skip`: skipping must not change the image).
     #[arg(long, conflicts_with = "compare_paths")]
     pub(crate) compare_skip: bool,
     /// Measure every path the adapter has (3d, mosaic) × every texel format it samples there (uncompressed and each
@@ -210,6 +211,8 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     let mut first_plain: Option<Vec<u8>> = None;
     let mut reference = None;
     let mut footer = String::new();
+    // --compare-skip: the first frames and median times of both runs.
+    let mut skip_pair: Vec<(Option<Vec<u8>>, f64, f64)> = Vec::new();
     for (req, renderer, skip) in &requests {
         let m = measure(&gpu, &vol, asset.as_ref(), req, (*renderer, *skip), a, &mut reference)?;
         // Runs against their path's uncompressed full-precision run: block
@@ -247,6 +250,9 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
             println!("  note: {n}");
         }
         footer = m.footer.clone();
+        if a.compare_skip {
+            skip_pair.push((m.first.clone(), percentile(&m.wall, 0.5), m.samples_per_frame));
+        }
         let finite = |v: Option<f64>| v.map(|v| if v.is_finite() { v } else { 99.0 });
         let mut run = m.json;
         run["psnr_vs_3d"] = json!(finite(vs_3d));
@@ -255,6 +261,17 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
         runs.push(run);
     }
     println!("{footer}, {} ({}, tier {})", caps.adapter, caps.backend, caps.tier);
+    if let [(Some(with), ms_with, n_with), (Some(without), ms_without, n_without)] = &skip_pair[..] {
+        // Skipping must not change the image: its first frame against the
+        // one without, in the bench as in the tests.
+        let m = mobivis_bake::metrics::max_diff_rgb8(with, without);
+        println!(
+            "skipping: max difference {m}/255 against no skipping, {:.2}× fewer samples, {:.2}× lower frame time",
+            n_without / n_with.max(1.0),
+            ms_without / ms_with
+        );
+        runs[0]["max_diff_vs_noskip"] = json!(m);
+    }
     if let Some(n) = a.tf_rebuild {
         runs.push(tf_rebuild(n, &a.view)?);
     }
