@@ -37,3 +37,4 @@ pub mod lightmap;
 pub mod metrics;
 pub mod preview;
 pub mod raycast;
+pub mod shadow;

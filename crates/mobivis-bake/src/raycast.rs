@@ -4,7 +4,7 @@
 use glam::Vec3;
 use mobivis_data::bricks::BrickGrid;
 use mobivis_data::raycast::{
-    Backdrop, LUT_SIZE, gradient_epsilon, intersect_box, sample_count, sample_offset, samples_in,
+    Backdrop, LUT_SIZE, ShadowGrid, gradient_epsilon, intersect_box, sample_count, sample_offset, samples_in,
 };
 use mobivis_data::transfer::{AnalyticTf, lut_lookup};
 use mobivis_data::transfer2d::Table2d;
@@ -51,6 +51,8 @@ struct Ctx<'a> {
     table2d: Option<Table2d>,
     /// The transfer function in closed form (it replaces `lut` in composite).
     analytic: Option<AnalyticTf>,
+    /// Volume shadows: composite shading lit from the grid's light.
+    shadow: Option<&'a ShadowGrid>,
 }
 
 /// Empty-space skipping for [`render_skipping`]: a brick grid and the
@@ -108,6 +110,28 @@ impl Ctx<'_> {
     /// Two-sided Blinn–Phong from a headlight (`L = V = −dir`).
     fn shade(&self, rgb: Vec3, p: Vec3, dir: Vec3) -> Vec3 {
         self.shade_with(rgb, self.gradient(p), dir)
+    }
+
+    /// Composite shading at `p` with gradient `g`: [`Self::shade_with`], or
+    /// with volume shadows two-sided Blinn–Phong from the grid's light, its
+    /// diffuse and specular terms times the transmittance at `p` (a sample
+    /// without a gradient, unshaded without shadows, keeps its ambient part
+    /// and the rest times the transmittance).
+    fn shade_lit(&self, rgb: Vec3, g: Vec3, dir: Vec3, p: Vec3) -> Vec3 {
+        let Some(sh) = self.shadow else {
+            return self.shade_with(rgb, g, dir);
+        };
+        let l = self.s.lighting;
+        let t = sh.sample(p, self.extent);
+        let len = g.length();
+        if len <= self.grad_eps {
+            return rgb * (l.ambient + (1.0 - l.ambient) * t);
+        }
+        let n = g / len;
+        let h = (sh.light - dir).normalize_or_zero();
+        let ndl = n.dot(sh.light).abs();
+        let ndh = n.dot(h).abs();
+        rgb * (l.ambient + t * l.diffuse * ndl) + Vec3::splat(t * l.specular * ndh.powf(l.shininess))
     }
 
     /// [`Self::shade`] with the gradient at the sample given.
@@ -204,7 +228,7 @@ impl Ctx<'_> {
                     if e[3] > 0.0 {
                         let mut rgb = Vec3::new(e[0], e[1], e[2]);
                         if s.tf.shade {
-                            rgb = self.shade_with(rgb, grad.unwrap_or_else(|| self.gradient(p)), dir);
+                            rgb = self.shade_lit(rgb, grad.unwrap_or_else(|| self.gradient(p)), dir, p);
                         }
                         c += (1.0 - a) * e[3] * rgb;
                         a += (1.0 - a) * e[3];
@@ -302,6 +326,20 @@ pub fn render_with(
     skip: Option<Skip<'_>>,
     backdrop: Option<&Backdrop>,
 ) -> (Vec<u8>, u64) {
+    render_lit(vol, settings, range, skip, backdrop, None)
+}
+
+/// [`render_with`] with volume shadows where `shadow` is given (composite
+/// with shading: lit from the grid's light, attenuated by its
+/// transmittance; [`ShadowGrid`]).
+pub fn render_lit(
+    vol: &Volume,
+    settings: &RaycastSettings,
+    range: (f32, f32),
+    skip: Option<Skip<'_>>,
+    backdrop: Option<&Backdrop>,
+    shadow: Option<&ShadowGrid>,
+) -> (Vec<u8>, u64) {
     let span = (range.1 - range.0).max(1e-20);
     let d = vol.dims();
     let ctx = Ctx {
@@ -318,6 +356,7 @@ pub fn render_with(
         gradient_table: settings.tf.gradient_table(),
         table2d: settings.table2d(range),
         analytic: settings.analytic(range),
+        shadow,
     };
     debug_assert_eq!(ctx.lut.len(), LUT_SIZE);
     let (w, h) = (settings.width, settings.height);

@@ -333,6 +333,55 @@ impl Backdrop {
     }
 }
 
+/// Volume shadows: the transmittance toward a directional light at the
+/// points of a grid over the volume box (Behrens & Ratering 1998; the
+/// light-propagation sweep of Kniss et al. 2003, precomputed), baked on the
+/// CPU whenever the transfer function or the light changes
+/// (`mobivis_bake::shadow::shadow_grid`) and read trilinearly by both ray
+/// casters.
+///
+/// - Grid point `(i, j, k)` sits at `((i + 0.5) / dims − 0.5) · extent`, so
+///   it is sampled with the volume's texture coordinates (`p / extent +
+///   0.5`, clamp to edge), like a voxel.
+/// - With a shadow grid, composite shading lights each sample from `light`
+///   (two-sided Blinn–Phong, `H = normalize(L + V)`) instead of the
+///   headlight, and multiplies its diffuse and specular terms by the
+///   transmittance there; ambient stays unshadowed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShadowGrid {
+    /// Grid points per axis.
+    pub dims: [u32; 3],
+    /// Unit direction toward the light, volume frame.
+    pub light: glam::Vec3,
+    /// Transmittance 0…255 (255 = fully lit), x fastest.
+    pub transmittance: Vec<u8>,
+}
+
+impl ShadowGrid {
+    /// The transmittance (0…1) at volume-frame point `p` of a box of
+    /// `extent`: trilinear between grid points, clamped to the edge.
+    pub fn sample(&self, p: glam::Vec3, extent: glam::Vec3) -> f32 {
+        let tc = p / extent + 0.5;
+        let [nx, ny, nz] = self.dims;
+        let axis = |c: f32, n: u32| {
+            let x = c * n as f32 - 0.5;
+            let x0 = x.floor();
+            let i0 = (x0 as i64).clamp(0, n as i64 - 1) as usize;
+            let i1 = (x0 as i64 + 1).clamp(0, n as i64 - 1) as usize;
+            (i0, i1, x - x0)
+        };
+        let (x0, x1, fx) = axis(tc.x, nx);
+        let (y0, y1, fy) = axis(tc.y, ny);
+        let (z0, z1, fz) = axis(tc.z, nz);
+        let at =
+            |x: usize, y: usize, z: usize| self.transmittance[(z * ny as usize + y) * nx as usize + x] as f32 / 255.0;
+        let lerp = |a: f32, b: f32, t: f32| a + (b - a) * t;
+        let c0 = lerp(lerp(at(x0, y0, z0), at(x1, y0, z0), fx), lerp(at(x0, y1, z0), at(x1, y1, z0), fx), fy);
+        let c1 = lerp(lerp(at(x0, y0, z1), at(x1, y0, z1), fx), lerp(at(x0, y1, z1), at(x1, y1, z1), fx), fy);
+        lerp(c0, c1, fz)
+    }
+}
+
 fn safe_dir(dir: glam::Vec3) -> glam::Vec3 {
     glam::Vec3::from_array(dir.to_array().map(|c| if c.abs() < 1e-8 { if c < 0.0 { -1e-8 } else { 1e-8 } } else { c }))
 }

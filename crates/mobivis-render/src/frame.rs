@@ -103,7 +103,13 @@ pub fn render_volume_frame_skipping(
     skip: Option<&crate::volume::SkipTexture>,
     target: &OffscreenTarget,
 ) -> Result<FrameStats, GpuError> {
-    render_volume_frame_with(gpu, caster, &VolumeInputs { vol, lut, skip, backdrop: None }, settings, target)
+    render_volume_frame_with(
+        gpu,
+        caster,
+        &VolumeInputs { vol, lut, skip, backdrop: None, shadow: None },
+        settings,
+        target,
+    )
 }
 
 /// What a volume frame reads besides its settings.
@@ -117,6 +123,8 @@ pub struct VolumeInputs<'a> {
     pub skip: Option<&'a crate::volume::SkipTexture>,
     /// Opaque geometry to composite with, where there is some.
     pub backdrop: Option<&'a crate::volume::BackdropTexture>,
+    /// Volume shadows, where on.
+    pub shadow: Option<&'a crate::volume::ShadowTexture>,
 }
 
 /// [`render_volume_frame_skipping`] with every input of [`VolumeInputs`].
@@ -128,7 +136,7 @@ pub fn render_volume_frame_with(
     target: &OffscreenTarget,
 ) -> Result<FrameStats, GpuError> {
     let vol = inputs.vol;
-    let bind = caster.bind_with(gpu, vol, inputs.lut, settings, inputs.skip, inputs.backdrop)?;
+    let bind = caster.bind_inputs(gpu, inputs, settings)?;
     let mut timer = GpuTimer::new(gpu, 1);
     let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("volume frame") });
     caster.record(&mut enc, target, vol, &bind, &mut timer)?;

@@ -28,7 +28,7 @@ fn gpu_frame(
 ) -> Vec<u8> {
     let lut = c.lut_table(gpu, tex, s).unwrap();
     let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
-    let inputs = VolumeInputs { vol: tex, lut: &lut, skip: None, backdrop };
+    let inputs = VolumeInputs { vol: tex, lut: &lut, skip: None, backdrop, shadow: None };
     render_volume_frame_with(gpu, c, &inputs, s, &target).unwrap();
     target.read(gpu).unwrap()
 }

@@ -72,7 +72,7 @@ fn check(gpu: &Gpu, c: &VolumeRaycaster, name: &str, vol: &Volume, s: &RaycastSe
         }
         let tex = VolumeTexture::upload_path(gpu, vol, path).unwrap();
         let lut = c.lut_table(gpu, &tex, s).unwrap();
-        let inputs = VolumeInputs { vol: &tex, lut: &lut, skip: None, backdrop: None };
+        let inputs = VolumeInputs { vol: &tex, lut: &lut, skip: None, backdrop: None, shadow: None };
         let mut pr = ProgressiveRenderer::new(gpu, s.width, s.height).unwrap();
         let mut q = QualityController::new(s.width, s.height, 1000.0);
         // No measurement yet: the first interactive frame is at half resolution.

@@ -5,14 +5,15 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use mobivis_data::bricks::{BRICK, BrickGrid};
 use mobivis_data::gpu_volume::{Compress, SliceCodec, TexelFormat, VolumeAsset, VolumeCodec, VolumeRequest};
+use mobivis_data::raycast::ShadowGrid;
 use mobivis_data::{RaycastSettings, Volume};
 use mobivis_gpu::{Gpu, GpuError, OffscreenTarget};
 use mobivis_io::{RawParams, ReadOptions};
 use mobivis_render::frame::FrameStats;
-use mobivis_render::volume::SkipTexture;
 use mobivis_render::volume::VolumePath;
 use mobivis_render::volume::{ProgressiveRenderer, RefineFrame, SliceRenderer, SliceVolume};
-use mobivis_render::{VolumeInputs, VolumeRaycaster, VolumeTexture, render_volume_frame_skipping};
+use mobivis_render::volume::{ShadowTexture, SkipTexture};
+use mobivis_render::{VolumeInputs, VolumeRaycaster, VolumeTexture, render_volume_frame_with};
 
 use crate::errors::bad;
 use crate::view::{Geometry, ViewArgs, parse_list, prepare};
@@ -129,6 +130,63 @@ pub(crate) struct RenderVolumeArgs {
     /// Save the transfer function used (after --tf-wl and --colormap) as a TF file `--tf` reads back.
     #[arg(long, value_name = "FILE.json")]
     pub(crate) save_tf: Option<PathBuf>,
+    /// Volume shadows (composite with a shading transfer function): the transmittance toward a light, baked on the
+    /// CPU by one sweep of light propagation, dims the diffuse and specular light of each sample; the light comes
+    /// from above the camera's left shoulder unless --light gives it.
+    #[arg(long)]
+    pub(crate) shadows: bool,
+    /// Direction toward the shadows' light X,Y,Z in the volume's voxel axes (implies --shadows).
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true)]
+    pub(crate) light: Option<String>,
+    /// The shadow grid holds every N-th voxel per axis.
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub(crate) shadow_factor: u32,
+}
+
+/// The direction toward the shadows' light: `--light X,Y,Z` (volume axes),
+/// else above the camera's left shoulder; `None` without shadows. Checked
+/// before the GPU is touched.
+fn shadow_light(a: &RenderVolumeArgs, s: &RaycastSettings) -> Result<Option<glam::Vec3>> {
+    if !a.shadows && a.light.is_none() {
+        return Ok(None);
+    }
+    if s.mode != mobivis_data::RenderMode::Composite || !s.tf.shade {
+        return Err(bad("--shadows: shadows light composite with a shading transfer function (\"shade\": true)"));
+    }
+    if a.shadow_factor == 0 || a.shadow_factor > 16 {
+        return Err(bad(format!("--shadow-factor {}: use 1 to 16", a.shadow_factor)));
+    }
+    let Some(text) = &a.light else {
+        let rp = s.camera.ray_params(s.width, s.height);
+        let (r, u) = (rp.right.normalize_or_zero(), rp.up.normalize_or_zero());
+        return Ok(Some((u * 0.6 - r * 0.4 - rp.forward * 0.7).normalize()));
+    };
+    let v: Vec<f32> = text
+        .split(',')
+        .map(|t| t.trim().parse::<f32>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| bad(format!("--light '{text}': give three numbers X,Y,Z")))?;
+    match v[..] {
+        [x, y, z] if [x, y, z].iter().all(|c| c.is_finite()) && (x, y, z) != (0.0, 0.0, 0.0) => {
+            Ok(Some(glam::Vec3::new(x, y, z).normalize()))
+        }
+        _ => Err(bad(format!("--light '{text}': give three finite numbers X,Y,Z, not all zero"))),
+    }
+}
+
+/// Bakes the shadow grid toward `light` (timed, printed).
+fn bake_shadows(vol: &Volume, s: &RaycastSettings, range: (f32, f32), light: glam::Vec3, factor: u32) -> ShadowGrid {
+    let t = std::time::Instant::now();
+    let g = mobivis_bake::shadow::shadow_grid(vol, s, range, light, factor);
+    let [x, y, z] = g.dims;
+    println!(
+        "shadows: {x}×{y}×{z} grid toward ({:.2}, {:.2}, {:.2}) baked in {:.1} ms",
+        light.x,
+        light.y,
+        light.z,
+        t.elapsed().as_secs_f64() * 1e3
+    );
+    g
 }
 
 /// How a volume goes on the GPU.
@@ -318,9 +376,19 @@ impl GpuVolume {
     ) -> Result<FrameStats> {
         Ok(match &self.kind {
             Kind::Ray(t) => {
-                render_volume_frame_skipping(gpu, &self.caster, t, &inputs.lut, s, inputs.skip.as_ref(), target)?
+                let vi = VolumeInputs {
+                    vol: t,
+                    lut: &inputs.lut,
+                    skip: inputs.skip.as_ref(),
+                    backdrop: None,
+                    shadow: inputs.shadow.as_ref(),
+                };
+                render_volume_frame_with(gpu, &self.caster, &vi, s, target)?
             }
             Kind::Slices(r, v) => {
+                if inputs.shadow.is_some() {
+                    return Err(bad("--shadows needs the ray caster (--path auto, 3d or mosaic)"));
+                }
                 if !s.clip.is_none() {
                     return Err(bad("--crop and --clip need the ray caster (--path auto, 3d or mosaic)"));
                 }
@@ -350,7 +418,13 @@ impl GpuVolume {
     ) -> Result<RefineFrame> {
         match &self.kind {
             Kind::Ray(t) => {
-                let vi = VolumeInputs { vol: t, lut: &inputs.lut, skip: inputs.skip.as_ref(), backdrop: None };
+                let vi = VolumeInputs {
+                    vol: t,
+                    lut: &inputs.lut,
+                    skip: inputs.skip.as_ref(),
+                    backdrop: None,
+                    shadow: inputs.shadow.as_ref(),
+                };
                 Ok(pr.render(gpu, &self.caster, &vi, s, plan)?)
             }
             Kind::Slices(..) => {
@@ -365,7 +439,8 @@ impl GpuVolume {
     pub(crate) fn inputs(&self, gpu: &Gpu, vol: &Volume, s: &RaycastSettings, skip: bool) -> Result<FrameInputs> {
         let tex = self.texture();
         let lut = self.caster.lut_table(gpu, tex, s)?;
-        let mut inputs = FrameInputs { lut, skip: None, occupancy: None, occupancy_ms: None, skip_note: None };
+        let mut inputs =
+            FrameInputs { lut, skip: None, occupancy: None, occupancy_ms: None, skip_note: None, shadow: None };
         if skip && matches!(self.kind, Kind::Ray(_)) {
             let grid = self.grid(vol);
             let margin = (tex.range.1 - tex.range.0) / (1u64 << tex.encoding.bits.min(16)) as f32;
@@ -411,7 +486,22 @@ impl GpuVolume {
         s: &RaycastSettings,
         skip: bool,
     ) -> Result<(Vec<u8>, FrameStats)> {
-        let inputs = self.inputs(gpu, vol, s, skip)?;
+        self.render_lit(gpu, vol, s, skip, None)
+    }
+
+    /// [`Self::render`] with volume shadows from `shadow` where given.
+    pub(crate) fn render_lit(
+        &self,
+        gpu: &Gpu,
+        vol: &Volume,
+        s: &RaycastSettings,
+        skip: bool,
+        shadow: Option<&ShadowGrid>,
+    ) -> Result<(Vec<u8>, FrameStats)> {
+        let mut inputs = self.inputs(gpu, vol, s, skip)?;
+        if let Some(g) = shadow {
+            inputs.shadow = Some(ShadowTexture::new(gpu, g)?);
+        }
         if let Some(n) = &inputs.skip_note {
             println!("note: {n}");
         }
@@ -436,6 +526,8 @@ pub(crate) struct FrameInputs {
     pub(crate) occupancy_ms: Option<f64>,
     /// Why skipping is off although asked for, if it is.
     pub(crate) skip_note: Option<String>,
+    /// Volume shadows, where on.
+    pub(crate) shadow: Option<ShadowTexture>,
 }
 
 /// Formats frame costs: `raycast 12.3 ms GPU (frame 15.0 ms wall), 3.1e7 samples`.
@@ -466,10 +558,12 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
     let mut p = prepare(&vol, Geometry::of(&vol), &a.view)?;
     let req = a.gpu.request()?;
     let renderer = a.gpu.renderer()?;
+    let light = shadow_light(a, &p.settings)?;
     let pixels = if a.cpu {
-        let t = std::time::Instant::now();
         let range = asset.as_ref().map_or(vol.range(), |a| a.range);
-        let px = mobivis_bake::raycast::render_in_range(&vol, &p.settings, range);
+        let shadow = light.map(|l| bake_shadows(&vol, &p.settings, range, l, a.shadow_factor));
+        let t = std::time::Instant::now();
+        let px = mobivis_bake::raycast::render_lit(&vol, &p.settings, range, None, None, shadow.as_ref()).0;
         println!("cpu reference: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
         px
     } else {
@@ -484,7 +578,8 @@ pub(crate) fn run(a: &RenderVolumeArgs) -> Result<()> {
         if gv.texture().dims != vol.dims() {
             p = prepare(&vol, gv.geometry(), &a.view)?;
         }
-        let (px, stats) = gv.render(&gpu, &vol, &p.settings, !a.no_skip)?;
+        let shadow = light.map(|l| bake_shadows(&vol, &p.settings, gv.texture().range, l, a.shadow_factor));
+        let (px, stats) = gv.render_lit(&gpu, &vol, &p.settings, !a.no_skip, shadow.as_ref())?;
         println!("{}", format_stats(&stats));
         px
     };

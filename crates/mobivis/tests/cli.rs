@@ -1131,6 +1131,10 @@ fn clipping_and_tf_edits_are_checked_before_the_gpu_and_exit_2() {
         &["bench", "volume", "--drag", "0"],
         &["bench", "volume", "--target-ms", "0", "--drag", "3"],
         &["bench", "volume", "--tf-rebuild", "4"],
+        &["render", "volume", ball, "--light", "1,2", "-o", o],
+        &["render", "volume", ball, "--light", "0,0,0", "-o", o],
+        &["render", "volume", ball, "--shadows", "--mode", "mip", "-o", o],
+        &["render", "volume", ball, "--shadows", "--shadow-factor", "0", "-o", o],
     ] {
         assert_bad_input(args, &out);
     }
@@ -1254,4 +1258,36 @@ fn a_2d_transfer_function_file_renders_saves_back_and_bad_widgets_exit_2() {
             &out,
         );
     }
+}
+
+#[test]
+fn volume_shadows_on_the_cpu_darken_the_ball_lit_from_the_side() {
+    let dir = scratch("shadows");
+    let (plain, shadowed) = (dir.join("plain.png"), dir.join("shadowed.png"));
+    let ball = ball_nrrd(&dir);
+    let ball = ball.to_str().unwrap();
+    // A dense ball: lit from +x its -x half is in its own shadow.
+    let tf = dir.join("dense.json");
+    std::fs::write(&tf, r#"{"name":"d","units":"normalized","color":[[0,1,1,1]],"opacity":[[0,0],[0.2,0.6],[1,0.9]]}"#)
+        .unwrap();
+    let base =
+        ["render", "volume", ball, "--cpu", "--view", "+z", "--ortho", "--no-jitter", "--tf", tf.to_str().unwrap()];
+    let o = mobivis(
+        &[&base[..], &["--light", "-1,0,0.2", "-o", plain.to_str().unwrap(), "--shadow-factor", "16"]].concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = mobivis(&[&base[..], &["--light", "-1,0,0.2", "-o", shadowed.to_str().unwrap()]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("shadows: 16×16×16 grid"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    // The coarse grid (2 points per axis) smears the shadow; the fine one darkens
+    // the side away from the light (+x, the right half of a +z view).
+    let (a, b) = (image::open(&plain).unwrap().to_rgba8(), image::open(&shadowed).unwrap().to_rgba8());
+    let right = |img: &image::RgbaImage| -> f64 {
+        img.enumerate_pixels().filter(|(x, _, _)| *x >= img.width() * 5 / 8).map(|(_, _, p)| p[0] as f64).sum()
+    };
+    assert!(right(&b) < 0.8 * right(&a), "shadowed {} vs coarse {}", right(&b), right(&a));
 }

@@ -16,7 +16,7 @@ pub use texture::{
 use bytemuck::{Pod, Zeroable};
 use mobivis_data::RaycastSettings;
 use mobivis_data::gpu_volume::TexelFormat;
-use mobivis_data::raycast::{Backdrop, LUT_SIZE, MAX_CLIP_PLANES, gradient_epsilon};
+use mobivis_data::raycast::{Backdrop, LUT_SIZE, MAX_CLIP_PLANES, ShadowGrid, gradient_epsilon};
 use mobivis_data::transfer::{GRADIENT_TABLE_SIZE, MAX_ANALYTIC_POINTS};
 use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
 
@@ -118,6 +118,7 @@ pub fn raycast_wgsl(mosaic: bool) -> String {
         tf2d: false,
         pieces: None,
         correct: true,
+        shadow: false,
     })
 }
 
@@ -154,11 +155,13 @@ pub struct Variant {
     pub pieces: Option<(u8, u8)>,
     /// The closed form corrects opacity for a step other than one voxel.
     pub correct: bool,
+    /// Volume shadows ([`ShadowTexture`]) in composite shading.
+    pub shadow: bool,
 }
 
 impl Variant {
     /// The variant a frame of `settings` on a volume of `layout` takes.
-    pub fn of(vol: &VolumeTexture, settings: &RaycastSettings, skip: bool, backdrop: bool) -> Self {
+    pub fn of(vol: &VolumeTexture, settings: &RaycastSettings, skip: bool, backdrop: bool, shadow: bool) -> Self {
         let pieces = settings.analytic(vol.range).map(|a| (a.color.len() as u8, a.opacity.len() as u8));
         Variant {
             mosaic: matches!(vol.layout, VolumeLayout::Mosaic(_)),
@@ -167,6 +170,7 @@ impl Variant {
             tf2d: settings.mode == mobivis_data::RenderMode::Composite && settings.tf.tf2d.is_some(),
             pieces,
             correct: pieces.is_some() && settings.step_voxels != 1.0,
+            shadow: shadow && settings.tf.shade && settings.mode == mobivis_data::RenderMode::Composite,
             mode: settings.mode.index(),
             shade: settings.tf.shade && settings.mode == mobivis_data::RenderMode::Composite,
             skip: skip && matches!(settings.mode, mobivis_data::RenderMode::Composite | mobivis_data::RenderMode::Iso),
@@ -184,7 +188,7 @@ pub fn raycast_wgsl_variant(v: Variant) -> String {
     format!(
         "const MODE: u32 = {}u;\nconst SHADE: bool = {};\nconst SKIP: bool = {};\nconst CLIP: bool = {};\n\
          const BACKDROP: bool = {};\nconst RGB: bool = {};\nconst GRADOP: bool = {};\nconst TF2D: bool = {};\n\
-         const ANALYTIC: bool = {};\nconst CORRECT: bool = {};\n{}{sample}\n{}",
+         const ANALYTIC: bool = {};\nconst CORRECT: bool = {};\nconst SHADOW: bool = {};\n{}{sample}\n{}",
         v.mode,
         v.shade,
         v.skip,
@@ -195,10 +199,29 @@ pub fn raycast_wgsl_variant(v: Variant) -> String {
         v.tf2d,
         v.pieces.is_some(),
         v.correct,
+        v.shadow,
         &RAYCAST_WGSL[..at],
         &RAYCAST_WGSL[at..]
     ) + &closed_form_wgsl(v.pieces.unwrap_or((0, 0)))
+        + if v.shadow { SHADOW_3D } else { NO_SHADOW }
 }
+
+/// The shadow grid's binding and read (only in shadowed variants: the
+/// minimal tier has no 3D textures).
+const SHADOW_3D: &str = "
+@group(0) @binding(10) var shadow_tex: texture_3d<f32>;
+
+// The transmittance toward the shadows' light at `pos` (ShadowGrid::sample).
+fn shadow_at(pos: vec3f) -> f32 {
+    return textureSampleLevel(shadow_tex, volume_sampler, pos * p.inv_extent.xyz + 0.5, 0.0).r;
+}
+";
+
+const NO_SHADOW: &str = "
+fn shadow_at(pos: vec3f) -> f32 {
+    return 1.0;
+}
+";
 
 /// `tf_closed_form(u)`, the CPU twin's `AnalyticTf::eval` unrolled for
 /// `(colour, opacity)` pieces (the uniform's `tf_cx`, `tf_cd`, `tf_a`).
@@ -263,6 +286,7 @@ pub(crate) struct Params {
     tf_cx: [[f32; 4]; MAX_ANALYTIC_POINTS - 1],
     tf_cd: [[f32; 4]; MAX_ANALYTIC_POINTS - 1],
     tf_a: [[f32; 4]; MAX_ANALYTIC_POINTS - 1],
+    shadow: [f32; 4],
 }
 
 /// The fragment-shader ray caster: every mode of
@@ -281,6 +305,62 @@ pub struct VolumeRaycaster {
     no_skip: wgpu::Texture,
     /// A 1×1 backdrop (no geometry) for frames without one.
     no_backdrop: BackdropTexture,
+    /// A lit 2×2×2 shadow grid for frames without shadows (tiers with 3D textures).
+    no_shadow: Option<ShadowTexture>,
+}
+
+/// A volume-shadow grid on the GPU ([`ShadowGrid`]): an R8 3D texture of
+/// the transmittance, read trilinearly, and its light.
+#[derive(Debug)]
+pub struct ShadowTexture {
+    /// The transmittance.
+    pub texture: wgpu::Texture,
+    /// Unit direction toward the light, volume frame.
+    pub light: glam::Vec3,
+}
+
+impl ShadowTexture {
+    /// Uploads `g`; fails (not panics) where the tier has no 3D textures, on
+    /// a grid over the device's 3D limit or of the wrong length.
+    pub fn new(gpu: &Gpu, g: &ShadowGrid) -> Result<Self, GpuError> {
+        if !gpu.tier().has_3d_textures() {
+            return Err(GpuError::Unsupported(format!(
+                "volume shadows need 3D textures, which tier {} has none of",
+                gpu.tier()
+            )));
+        }
+        let [x, y, z] = g.dims;
+        if g.transmittance.len() != (x as usize) * (y as usize) * (z as usize) || x.min(y).min(z) == 0 {
+            return Err(GpuError::Unsupported(format!(
+                "a {x}×{y}×{z} shadow grid needs that many texels, not {}",
+                g.transmittance.len()
+            )));
+        }
+        let max = gpu.device.limits().max_texture_dimension_3d;
+        if x.max(y).max(z) > max {
+            return Err(GpuError::Unsupported(format!("a {x}×{y}×{z} shadow grid exceeds {max} per axis")));
+        }
+        let size = wgpu::Extent3d { width: x, height: y, depth_or_array_layers: z };
+        let texture = gpu.scoped("volume shadow grid", || {
+            gpu.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("volume shadow grid"),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D3,
+                format: wgpu::TextureFormat::R8Unorm,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            })
+        })?;
+        gpu.queue.write_texture(
+            texture.as_image_copy(),
+            &g.transmittance,
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(x), rows_per_image: Some(y) },
+            size,
+        );
+        Ok(ShadowTexture { texture, light: g.light })
+    }
 }
 
 /// Opaque geometry on the GPU for the ray caster to composite with
@@ -478,28 +558,34 @@ pub(crate) fn linear_sampler(gpu: &Gpu, label: &str) -> wgpu::Sampler {
 fn bind_layout(gpu: &Gpu, mosaic: bool) -> wgpu::BindGroupLayout {
     let what = if mosaic { "mosaic" } else { "3D texture" };
     let dim = if mosaic { wgpu::TextureViewDimension::D2Array } else { wgpu::TextureViewDimension::D3 };
+    let mut entries = vec![
+        // The vertex stage projects the box with the camera.
+        wgpu::BindGroupLayoutEntry { visibility: wgpu::ShaderStages::VERTEX_FRAGMENT, ..uniform_entry(0) },
+        texture_entry(1, dim),
+        sampler_entry(2),
+        uniform_entry(3),
+        texture_entry(5, wgpu::TextureViewDimension::D2),
+        texture_entry_unfilterable(7, wgpu::TextureViewDimension::D2),
+        texture_entry_unfilterable(8, wgpu::TextureViewDimension::D2),
+        texture_entry_unfilterable(9, wgpu::TextureViewDimension::D2),
+    ];
+    // The shadow grid, where the tier has 3D textures.
+    if gpu.tier().has_3d_textures() {
+        entries.push(texture_entry(10, wgpu::TextureViewDimension::D3));
+    }
     gpu.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some(&format!("volume ray-cast bindings ({what})")),
-        entries: &[
-            // The vertex stage projects the box with the camera.
-            wgpu::BindGroupLayoutEntry { visibility: wgpu::ShaderStages::VERTEX_FRAGMENT, ..uniform_entry(0) },
-            texture_entry(1, dim),
-            sampler_entry(2),
-            uniform_entry(3),
-            texture_entry(5, wgpu::TextureViewDimension::D2),
-            texture_entry_unfilterable(7, wgpu::TextureViewDimension::D2),
-            texture_entry_unfilterable(8, wgpu::TextureViewDimension::D2),
-            texture_entry_unfilterable(9, wgpu::TextureViewDimension::D2),
-        ],
+        entries: &entries,
     })
 }
 
 fn pipeline(gpu: &Gpu, v: Variant, layout: &wgpu::BindGroupLayout) -> wgpu::RenderPipeline {
     let what = format!(
-        "{}, mode {}{}{}{}{}{}",
+        "{}, mode {}{}{}{}{}{}{}",
         if v.mosaic { "mosaic" } else { "3D texture" },
         v.mode,
         if v.tf2d { ", 2D transfer function" } else { "" },
+        if v.shadow { ", shadows" } else { "" },
         if v.shade { ", shaded" } else { "" },
         if v.skip { ", skipping" } else { "" },
         if v.clip { ", clipped" } else { "" },
@@ -566,6 +652,10 @@ impl VolumeRaycaster {
                 &Backdrop { width: 1, height: 1, depth: vec![f32::INFINITY], color: vec![[0, 0, 0, 255]] },
             )
             .expect("a 1×1 backdrop"),
+            no_shadow: gpu.tier().has_3d_textures().then(|| {
+                let lit = ShadowGrid { dims: [2; 3], light: glam::Vec3::Y, transmittance: vec![255; 8] };
+                ShadowTexture::new(gpu, &lit).expect("a 2×2×2 shadow grid")
+            }),
         })
     }
 
@@ -643,7 +733,22 @@ impl VolumeRaycaster {
         skip: Option<&SkipTexture>,
         backdrop: Option<&BackdropTexture>,
     ) -> Result<RaycastBind, GpuError> {
+        self.bind_inputs(gpu, &crate::VolumeInputs { vol, lut, skip, backdrop, shadow: None }, settings)
+    }
+
+    /// A bind group for every input of [`crate::VolumeInputs`]: with volume
+    /// shadows where `inputs.shadow` is given (composite with shading).
+    pub fn bind_inputs(
+        &self,
+        gpu: &Gpu,
+        inputs: &crate::VolumeInputs<'_>,
+        settings: &RaycastSettings,
+    ) -> Result<RaycastBind, GpuError> {
+        let crate::VolumeInputs { vol, lut, skip, backdrop, shadow } = *inputs;
         let mut params = params(vol, settings);
+        if let Some(sh) = shadow {
+            params.shadow = [sh.light.x, sh.light.y, sh.light.z, 1.0];
+        }
         if settings.mode == mobivis_data::RenderMode::Composite && settings.tf.tf2d.is_some() {
             let size = lut.table2d.size();
             if lut.gradient_max <= 0.0 {
@@ -673,8 +778,16 @@ impl VolumeRaycaster {
             .map_or(&self.no_skip, |s| &s.texture)
             .create_view(&wgpu::TextureViewDescriptor { label: Some("brick occupancy view"), ..Default::default() });
         let layout = self.for_volume(vol)?;
-        let variant = Variant::of(vol, settings, skip.is_some(), backdrop.is_some());
+        let variant = Variant::of(vol, settings, skip.is_some(), backdrop.is_some(), shadow.is_some());
         let pipeline = self.pipeline(gpu, variant, layout)?;
+        // The shadow grid where the layout has its binding (a lit one without shadows).
+        let shadow_view = shadow
+            .or(self.no_shadow.as_ref())
+            .map(|sh| view(&sh.texture, "volume shadow view"))
+            .filter(|_| gpu.tier().has_3d_textures());
+        if shadow.is_some() && shadow_view.is_none() {
+            return Err(GpuError::Unsupported("volume shadows need 3D textures".into()));
+        }
         let group = gpu.scoped("volume ray-cast bind group", || {
             use wgpu::util::DeviceExt;
             let buffer = gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -682,19 +795,23 @@ impl VolumeRaycaster {
                 contents: bytemuck::bytes_of(&params),
                 usage: wgpu::BufferUsages::UNIFORM,
             });
+            let mut entries = vec![
+                wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&vol.view) },
+                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.volume_sampler) },
+                wgpu::BindGroupEntry { binding: 3, resource: lut.lut.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&occ_view) },
+                wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::TextureView(&bd_depth) },
+                wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(&bd_color) },
+                wgpu::BindGroupEntry { binding: 9, resource: wgpu::BindingResource::TextureView(&table2d) },
+            ];
+            if let Some(sh) = shadow_view.as_ref() {
+                entries.push(wgpu::BindGroupEntry { binding: 10, resource: wgpu::BindingResource::TextureView(sh) });
+            }
             gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("volume ray-cast bind group"),
                 layout,
-                entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&vol.view) },
-                    wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::Sampler(&self.volume_sampler) },
-                    wgpu::BindGroupEntry { binding: 3, resource: lut.lut.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(&occ_view) },
-                    wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::TextureView(&bd_depth) },
-                    wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(&bd_color) },
-                    wgpu::BindGroupEntry { binding: 9, resource: wgpu::BindingResource::TextureView(&table2d) },
-                ],
+                entries: &entries,
             })
         })?;
         Ok(RaycastBind { group, variant, pipeline })
@@ -803,6 +920,7 @@ pub(crate) fn params(vol: &VolumeTexture, s: &RaycastSettings) -> Params {
         tf_cx: pieces(&|a| &a.color, &|p| [p.x, p.inv, 0.0, 0.0]),
         tf_cd: pieces(&|a| &a.color, &|p| [p.delta[0], p.delta[1], p.delta[2], 0.0]),
         tf_a: pieces(&|a| &a.opacity, &|p| [p.x, p.inv, p.delta[0], 0.0]),
+        shadow: [0.0, 1.0, 0.0, 0.0],
     }
 }
 
@@ -817,7 +935,9 @@ mod tests {
                     let (rgb, gradop, tf2d) = (k & 16 != 0, k & 32 != 0, k & 64 != 0);
                     let pieces = (k & 128 != 0).then_some(((k % 8) as u8, (k / 64 % 8) as u8));
                     let correct = k & 256 != 0;
+                    let shadow = k % 3 == 0;
                     let v = super::Variant {
+                        shadow,
                         mosaic,
                         mode,
                         shade,
@@ -840,7 +960,7 @@ mod tests {
     fn params_are_std140_sized() {
         assert_eq!(
             std::mem::size_of::<super::Params>(),
-            (26 + super::MAX_CLIP_PLANES
+            (27 + super::MAX_CLIP_PLANES
                 + mobivis_data::transfer::GRADIENT_TABLE_SIZE / 4
                 + 3 * (super::MAX_ANALYTIC_POINTS - 1))
                 * 16

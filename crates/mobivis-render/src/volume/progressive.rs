@@ -130,7 +130,7 @@ impl ProgressiveRenderer {
             (Some(low), true) => low,
             _ => &self.pass,
         };
-        let bind = caster.bind_with(gpu, inputs.vol, inputs.lut, &s, inputs.skip, inputs.backdrop)?;
+        let bind = caster.bind_inputs(gpu, inputs, &s)?;
         let src_view = src
             .texture
             .create_view(&wgpu::TextureViewDescriptor { label: Some("present source"), ..Default::default() });

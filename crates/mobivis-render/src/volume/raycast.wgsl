@@ -7,7 +7,10 @@
 // `TF2D` (colour and opacity from the 2D transfer-function table), `ANALYTIC`
 // (the 1D function in closed form, a sum of clamped ramps, instead of the
 // table: `tf_closed_form(u)`, generated unrolled per piece count in mod.rs)
-// and `CORRECT` (its opacity corrected for a step other than a voxel).
+// and `CORRECT` (its opacity corrected for a step other than a voxel),
+// `SHADOW` (volume shadows: composite shading lit from a light and
+// attenuated by a transmittance grid, `shadow_at(pos)`, whose binding mod.rs
+// appends only then — the minimal tier has no 3D textures).
 // Software rasterizers run a branch's body for every lane when a uniform
 // says no lane takes it, so what a frame does not use is compiled out. The math
 // is documented in mobivis_data::raycast and mirrored by the CPU reference
@@ -48,6 +51,7 @@ struct Params {
     tf_cx: array<vec4f, 7>, // colour pieces: x start (u), y 1 / length
     tf_cd: array<vec4f, 7>, // colour pieces: rgb rise
     tf_a: array<vec4f, 7>,  // opacity pieces: x start, y 1 / length, z rise
+    shadow: vec4f,     // volume shadows: xyz unit direction toward the light
 };
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -142,11 +146,33 @@ struct GradConsts {
     scale: vec3f,  // value scale / (2 spacing)
     eps: f32,
     light: vec4f,
+    sun: vec3f,    // toward the shadows' light
 };
 
 fn grad_consts() -> GradConsts {
     let s = tc_scale();
-    return GradConsts(p.inv_extent.xyz, s, p.texel.xyz * s, p.value.x / (2.0 * p.spacing.xyz), p.spacing.w, p.light);
+    return GradConsts(
+        p.inv_extent.xyz, s, p.texel.xyz * s, p.value.x / (2.0 * p.spacing.xyz), p.spacing.w, p.light, p.shadow.xyz
+    );
+}
+
+// Composite shading at `pos`: `shade_at`, or with volume shadows two-sided
+// Blinn–Phong from the shadows' light, its diffuse and specular terms times
+// the transmittance at `pos` (the CPU twin is Ctx::shade_lit).
+fn shade_lit(gc: GradConsts, rgb: vec3f, g: vec3f, dir: vec3f, pos: vec3f) -> vec3f {
+    if (!SHADOW) {
+        return shade_at(gc, rgb, g, dir);
+    }
+    let t = shadow_at(pos);
+    let len = length(g);
+    if (len <= gc.eps) {
+        return rgb * (gc.light.x + (1.0 - gc.light.x) * t);
+    }
+    let n = g / len;
+    let h = normalize(gc.sun - dir);
+    let ndl = abs(dot(n, gc.sun));
+    let ndh = abs(dot(n, h));
+    return rgb * (gc.light.x + t * gc.light.y * ndl) + vec3f(t * gc.light.z * pow(ndh, gc.light.w));
 }
 
 fn gradient_at(gc: GradConsts, pos: vec3f) -> vec3f {
@@ -428,7 +454,7 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
                 if (!(TF2D || GRADOP)) {
                     g = gradient_at(gc, pos);
                 }
-                let rgb = shade_at(gc, e.rgb, g, dir);
+                let rgb = shade_lit(gc, e.rgb, g, dir, pos);
                 c += (1.0 - a) * e.a * rgb;
                 a += (1.0 - a) * e.a;
                 if (a >= 0.99) {
