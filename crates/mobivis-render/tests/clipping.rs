@@ -11,27 +11,13 @@ use mobivis_bake::metrics::{max_diff_rgb8, psnr_rgb8};
 use mobivis_bake::raycast::render_with;
 use mobivis_data::raycast::{Backdrop, Clip, ClipPlane};
 use mobivis_data::{Camera, RaycastSettings, RenderMode, ViewAxis, Volume, synthetic};
-use mobivis_gpu::{Gpu, OffscreenTarget, test_gpu};
+use mobivis_gpu::test_gpu;
 use mobivis_render::volume::BackdropTexture;
-use mobivis_render::{VolumeInputs, VolumeRaycaster, VolumeTexture, render_volume_frame_with};
+use mobivis_render::{VolumeRaycaster, VolumeTexture};
 
 #[path = "support/settings.rs"]
 mod settings;
-use settings::{orbit_camera, paths, settings};
-
-fn gpu_frame(
-    gpu: &Gpu,
-    c: &VolumeRaycaster,
-    tex: &VolumeTexture,
-    s: &RaycastSettings,
-    backdrop: Option<&BackdropTexture>,
-) -> Vec<u8> {
-    let lut = c.lut_table(gpu, tex, s).unwrap();
-    let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
-    let inputs = VolumeInputs { vol: tex, lut: &lut, skip: None, backdrop, shadow: None };
-    render_volume_frame_with(gpu, c, &inputs, s, &target).unwrap();
-    target.read(gpu).unwrap()
-}
+use settings::{Extra, gpu_frame, orbit_camera, paths, settings};
 
 /// The fraction of pixels where `a` and `b` differ by more than 4/255.
 fn changed_fraction(a: &[u8], b: &[u8]) -> f64 {
@@ -76,7 +62,7 @@ fn a_half_clip_keeps_one_half_exactly_and_empties_the_other() {
             assert!(full[24 * 4 * 48 + 30 * 4] > 0 || mode == RenderMode::MinIp, "{mode:?}: the test needs content");
             for path in paths(&gpu) {
                 let tex = VolumeTexture::upload_path(&gpu, &vol, path).unwrap();
-                let got = gpu_frame(&gpu, &c, &tex, &s, None);
+                let got = gpu_frame(&gpu, &c, &tex, &s, Extra::default());
                 let psnr = psnr_rgb8(&got, &cpu);
                 assert!(psnr >= 35.0, "{mode:?} {path:?} {clip:?}: GPU vs CPU {psnr:.1} dB");
                 let right: u32 = (0..48 * 48)
@@ -114,7 +100,7 @@ fn oblique_planes_and_a_crop_box_match_the_cpu_reference() {
             assert!(changed > 0.01, "{mode:?}: clipping changed only {:.1} % of the CPU image", changed * 100.0);
             for path in paths(&gpu) {
                 let tex = VolumeTexture::upload_path(&gpu, &vol, path).unwrap();
-                let got = gpu_frame(&gpu, &c, &tex, &s, None);
+                let got = gpu_frame(&gpu, &c, &tex, &s, Extra::default());
                 let psnr = psnr_rgb8(&got, &cpu);
                 eprintln!("clip {mode:?} {path:?} az {az}: {psnr:.1} dB ({:.0} % of pixels clipped)", changed * 100.0);
                 assert!(psnr >= 35.0, "{mode:?} {path:?} az {az}: GPU vs CPU {psnr:.1} dB");
@@ -162,7 +148,7 @@ fn opaque_geometry_stops_rays_and_shows_behind_the_volume() {
             let tex = VolumeTexture::upload_path(&gpu, &vol, path).unwrap();
             for (b, want, what) in [(&front, &hidden, "in front"), (&middle, &cpu, "through the middle")] {
                 let bt = BackdropTexture::new(&gpu, b).unwrap();
-                let got = gpu_frame(&gpu, &c, &tex, &s, Some(&bt));
+                let got = gpu_frame(&gpu, &c, &tex, &s, Extra { backdrop: Some(&bt), ..Default::default() });
                 let psnr = psnr_rgb8(&got, want);
                 eprintln!("backdrop {what} {mode:?} {path:?}: {psnr:.1} dB");
                 if what == "in front" {
@@ -201,7 +187,7 @@ fn gradient_opacity_matches_the_cpu_reference_and_fades_flat_regions() {
         assert!(changed > 0.05, "shade {shade}: gradient opacity changed only {:.1} %", changed * 100.0);
         for path in paths(&gpu) {
             let tex = VolumeTexture::upload_path(&gpu, &vol, path).unwrap();
-            let got = gpu_frame(&gpu, &c, &tex, &s, None);
+            let got = gpu_frame(&gpu, &c, &tex, &s, Extra::default());
             let psnr = psnr_rgb8(&got, &cpu);
             eprintln!("gradient opacity shade {shade} {path:?}: {psnr:.1} dB ({:.0} % changed)", changed * 100.0);
             assert!(psnr >= 35.0, "shade {shade} {path:?}: GPU vs CPU {psnr:.1} dB");

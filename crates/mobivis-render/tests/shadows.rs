@@ -9,28 +9,13 @@ use mobivis_bake::raycast::render_lit;
 use mobivis_bake::shadow::shadow_grid;
 use mobivis_data::raycast::ShadowGrid;
 use mobivis_data::{Camera, RaycastSettings, RenderMode, ViewAxis, Volume, synthetic};
-use mobivis_gpu::{Gpu, OffscreenTarget, test_gpu};
+use mobivis_gpu::test_gpu;
 use mobivis_render::volume::ShadowTexture;
-use mobivis_render::{VolumeInputs, VolumeRaycaster, VolumeTexture, render_volume_frame_with};
+use mobivis_render::{VolumeRaycaster, VolumeTexture};
 
 #[path = "support/settings.rs"]
 mod settings;
-use settings::{orbit_camera, paths, settings};
-
-fn gpu_frame(
-    gpu: &Gpu,
-    c: &VolumeRaycaster,
-    tex: &VolumeTexture,
-    s: &RaycastSettings,
-    g: Option<&ShadowGrid>,
-) -> Vec<u8> {
-    let lut = c.lut_table(gpu, tex, s).unwrap();
-    let shadow = g.map(|g| ShadowTexture::new(gpu, g).unwrap());
-    let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
-    let inputs = VolumeInputs { vol: tex, lut: &lut, skip: None, backdrop: None, shadow: shadow.as_ref() };
-    render_volume_frame_with(gpu, c, &inputs, s, &target).unwrap();
-    target.read(gpu).unwrap()
-}
+use settings::{Extra, gpu_frame, orbit_camera, paths, settings};
 
 fn cpu_frame(vol: &Volume, s: &RaycastSettings, g: Option<&ShadowGrid>) -> Vec<u8> {
     render_lit(vol, s, vol.range(), None, None, g).0
@@ -58,7 +43,9 @@ fn a_lit_grid_with_the_headlight_draws_the_unshadowed_image() {
     let c = VolumeRaycaster::new(&gpu).unwrap();
     for path in paths(&gpu) {
         let tex = VolumeTexture::upload_path(&gpu, &vol, path).unwrap();
-        let (a, b) = (gpu_frame(&gpu, &c, &tex, &s, None), gpu_frame(&gpu, &c, &tex, &s, Some(&lit)));
+        let lit_tex = ShadowTexture::new(&gpu, &lit).unwrap();
+        let a = gpu_frame(&gpu, &c, &tex, &s, Extra::default());
+        let b = gpu_frame(&gpu, &c, &tex, &s, Extra { shadow: Some(&lit_tex), ..Default::default() });
         let m = max_diff_rgb8(&a, &b);
         assert!(m <= 2, "{path:?}: a lit grid at the headlight changed the GPU image by {m}/255");
     }
@@ -88,7 +75,8 @@ fn baked_shadows_darken_behind_an_occluder_and_match_the_cpu_reference() {
     let c = VolumeRaycaster::new(&gpu).unwrap();
     for path in paths(&gpu) {
         let tex = VolumeTexture::upload_path(&gpu, &vol, path).unwrap();
-        let got = gpu_frame(&gpu, &c, &tex, &s, Some(&g));
+        let st = ShadowTexture::new(&gpu, &g).unwrap();
+        let got = gpu_frame(&gpu, &c, &tex, &s, Extra { shadow: Some(&st), ..Default::default() });
         let psnr = psnr_rgb8(&got, &cpu);
         eprintln!("shadows {path:?}: GPU vs CPU {psnr:.1} dB");
         assert!(psnr >= 35.0, "{path:?}: shadowed GPU vs CPU {psnr:.1} dB");

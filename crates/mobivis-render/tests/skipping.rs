@@ -7,13 +7,13 @@ use mobivis_bake::metrics::max_diff_rgb8;
 use mobivis_bake::raycast::{Skip, render_skipping};
 use mobivis_data::bricks::{BRICK, BrickGrid};
 use mobivis_data::{Camera, Orbit, RenderMode, TransferFunction, Volume, synthetic};
-use mobivis_gpu::{Gpu, OffscreenTarget, test_gpu};
+use mobivis_gpu::{Gpu, test_gpu};
 use mobivis_render::volume::SkipTexture;
-use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame_skipping};
+use mobivis_render::{VolumeRaycaster, VolumeTexture};
 
 #[path = "support/settings.rs"]
 mod settings;
-use settings::{orbit_camera, paths, settings};
+use settings::{Extra, gpu_frame, orbit_camera, paths, settings};
 
 #[path = "support/data.rs"]
 mod data;
@@ -24,19 +24,6 @@ fn margin(tex: &VolumeTexture) -> f32 {
     (hi - lo) / (1u64 << tex.encoding.bits.min(16)) as f32
 }
 
-fn frame(
-    gpu: &Gpu,
-    c: &VolumeRaycaster,
-    tex: &VolumeTexture,
-    s: &mobivis_data::RaycastSettings,
-    skip: Option<&SkipTexture>,
-) -> Vec<u8> {
-    let lut = c.lut_table(gpu, tex, s).unwrap();
-    let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
-    render_volume_frame_skipping(gpu, c, tex, &lut, s, skip, &target).unwrap();
-    target.read(gpu).unwrap()
-}
-
 /// GPU frames with and without skipping, and the CPU twin's samples.
 fn check(gpu: &Gpu, c: &VolumeRaycaster, name: &str, vol: &Volume, s: &mobivis_data::RaycastSettings) -> (u64, u64) {
     let grid = BrickGrid::build(vol, BRICK);
@@ -45,8 +32,8 @@ fn check(gpu: &Gpu, c: &VolumeRaycaster, name: &str, vol: &Volume, s: &mobivis_d
         let tex = VolumeTexture::upload_path(gpu, vol, path).unwrap();
         let occ = grid.occupancy(s, tex.range, margin(&tex)).unwrap();
         let skip = SkipTexture::new(gpu, &grid, &occ).unwrap();
-        let with = frame(gpu, c, &tex, s, Some(&skip));
-        let without = frame(gpu, c, &tex, s, None);
+        let with = gpu_frame(gpu, c, &tex, s, Extra { skip: Some(&skip), ..Default::default() });
+        let without = gpu_frame(gpu, c, &tex, s, Extra::default());
         let m = max_diff_rgb8(&with, &without);
         assert!(m <= 2, "{name} {path:?} {}: skipping changed the image by {m}/255", s.mode.name());
         // The CPU twin: the same image, fewer samples.

@@ -8,26 +8,13 @@ use mobivis_bake::raycast::{Skip, render_skipping};
 use mobivis_data::bricks::{BRICK, BrickGrid};
 use mobivis_data::transfer2d::{Tf2d, Widget};
 use mobivis_data::{RaycastSettings, RenderMode, TransferFunction, Volume, synthetic};
-use mobivis_gpu::{Gpu, OffscreenTarget, test_gpu};
+use mobivis_gpu::test_gpu;
 use mobivis_render::volume::SkipTexture;
-use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame_skipping};
+use mobivis_render::{VolumeRaycaster, VolumeTexture};
 
 #[path = "support/settings.rs"]
 mod settings;
-use settings::{orbit_camera, paths, settings};
-
-fn gpu_frame(
-    gpu: &Gpu,
-    c: &VolumeRaycaster,
-    tex: &VolumeTexture,
-    s: &RaycastSettings,
-    skip: Option<&SkipTexture>,
-) -> Vec<u8> {
-    let lut = c.lut_table(gpu, tex, s).unwrap();
-    let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
-    render_volume_frame_skipping(gpu, c, tex, &lut, s, skip, &target).unwrap();
-    target.read(gpu).unwrap()
-}
+use settings::{Extra, gpu_frame, orbit_camera, paths, settings};
 
 fn cpu_frame(vol: &Volume, s: &RaycastSettings) -> Vec<u8> {
     render_skipping(vol, s, vol.range(), None).0
@@ -86,7 +73,7 @@ fn a_2d_function_matches_the_cpu_reference_on_the_gpu() {
             assert!(cpu.chunks(4).filter(|p| p[0] > 20).count() > 200, "the test image needs content");
             for path in paths(&gpu) {
                 let tex = VolumeTexture::upload_path(&gpu, &vol, path).unwrap();
-                let got = gpu_frame(&gpu, &c, &tex, &s, None);
+                let got = gpu_frame(&gpu, &c, &tex, &s, Extra::default());
                 let psnr = psnr_rgb8(&got, &cpu);
                 eprintln!("tf2d az {az} shade {shade} {path:?}: GPU vs CPU {psnr:.1} dB");
                 assert!(psnr >= 35.0, "az {az} shade {shade} {path:?}: GPU vs CPU {psnr:.1} dB");
@@ -130,7 +117,7 @@ fn a_gradient_blind_2d_function_renders_as_its_1d_function() {
     let c = VolumeRaycaster::new(&gpu).unwrap();
     for path in paths(&gpu) {
         let tex = VolumeTexture::upload_path(&gpu, &vol, path).unwrap();
-        let got = gpu_frame(&gpu, &c, &tex, &s2, None);
+        let got = gpu_frame(&gpu, &c, &tex, &s2, Extra::default());
         let p = psnr_rgb8(&got, &b);
         assert!(p >= 35.0, "{path:?}: gradient-blind 2D GPU vs CPU {p:.1} dB");
     }
@@ -168,8 +155,8 @@ fn skipping_under_a_2d_function_keeps_the_image() {
         let empty = occ.iter().filter(|&&o| o == 0).count();
         assert!(empty * 4 > occ.len(), "only {empty} of {} bricks empty", occ.len());
         let skip = SkipTexture::new(&gpu, &grid, &occ).unwrap();
-        let with = gpu_frame(&gpu, &c, &tex, &s, Some(&skip));
-        let without = gpu_frame(&gpu, &c, &tex, &s, None);
+        let with = gpu_frame(&gpu, &c, &tex, &s, Extra { skip: Some(&skip), ..Default::default() });
+        let without = gpu_frame(&gpu, &c, &tex, &s, Extra::default());
         let m = max_diff_rgb8(&with, &without);
         assert!(m <= 2, "{path:?}: skipping under a 2D function changed the image by {m}/255");
         let (cw, nw) = render_skipping(&vol, &s, vol.range(), Some(Skip { grid: &grid, occupancy: &occ }));

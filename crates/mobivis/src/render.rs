@@ -376,13 +376,7 @@ impl GpuVolume {
     ) -> Result<FrameStats> {
         Ok(match &self.kind {
             Kind::Ray(t) => {
-                let vi = VolumeInputs {
-                    vol: t,
-                    lut: &inputs.lut,
-                    skip: inputs.skip.as_ref(),
-                    backdrop: None,
-                    shadow: inputs.shadow.as_ref(),
-                };
+                let vi = inputs.for_volume(t);
                 render_volume_frame_with(gpu, &self.caster, &vi, s, target)?
             }
             Kind::Slices(r, v) => {
@@ -418,13 +412,7 @@ impl GpuVolume {
     ) -> Result<RefineFrame> {
         match &self.kind {
             Kind::Ray(t) => {
-                let vi = VolumeInputs {
-                    vol: t,
-                    lut: &inputs.lut,
-                    skip: inputs.skip.as_ref(),
-                    backdrop: None,
-                    shadow: inputs.shadow.as_ref(),
-                };
+                let vi = inputs.for_volume(t);
                 Ok(pr.render(gpu, &self.caster, &vi, s, plan)?)
             }
             Kind::Slices(..) => {
@@ -528,6 +516,13 @@ pub(crate) struct FrameInputs {
     pub(crate) skip_note: Option<String>,
     /// Volume shadows, where on.
     pub(crate) shadow: Option<ShadowTexture>,
+}
+
+impl FrameInputs {
+    /// What the ray caster binds of these for the volume `vol`.
+    pub(crate) fn for_volume<'a>(&'a self, vol: &'a VolumeTexture) -> VolumeInputs<'a> {
+        VolumeInputs { vol, lut: &self.lut, skip: self.skip.as_ref(), backdrop: None, shadow: self.shadow.as_ref() }
+    }
 }
 
 /// Formats frame costs: `raycast 12.3 ms GPU (frame 15.0 ms wall), 3.1e7 samples`.

@@ -124,21 +124,10 @@ fn value_at(pos: vec3f) -> f32 {
     return sample_tc(tc) * p.value.x + p.value.y;
 }
 
-fn gradient(pos: vec3f) -> vec3f {
-    let tc = pos * p.inv_extent.xyz + 0.5;
-    let dx = vec3f(p.texel.x, 0.0, 0.0);
-    let dy = vec3f(0.0, p.texel.y, 0.0);
-    let dz = vec3f(0.0, 0.0, p.texel.z);
-    let gx = sample_tc(tc + dx) - sample_tc(tc - dx);
-    let gy = sample_tc(tc + dy) - sample_tc(tc - dy);
-    let gz = sample_tc(tc + dz) - sample_tc(tc - dz);
-    return vec3f(gx, gy, gz) * p.value.x / (2.0 * p.spacing.xyz);
-}
-
 // What the gradient and the shading read of the uniform, loaded once per
 // ray (llvmpipe reloads uniforms inside the sample loop at every texture
-// fetch): `gradient_at` and `shade_at` are `gradient` and `shade_with`
-// over them, the same math.
+// fetch). `gradient_at` is the central-difference gradient (value per mm),
+// `shade_at` two-sided Blinn–Phong from the headlight.
 struct GradConsts {
     inv_extent: vec3f,
     tc: vec3f,     // tc_scale()
@@ -195,18 +184,10 @@ fn shade_at(gc: GradConsts, rgb: vec3f, g: vec3f, dir: vec3f) -> vec3f {
     return rgb * (gc.light.x + gc.light.y * ndl) + vec3f(gc.light.z * pow(ndl, gc.light.w));
 }
 
+// Headlight shading at `pos` (iso surfaces, the slice passes).
 fn shade(rgb: vec3f, pos: vec3f, dir: vec3f) -> vec3f {
-    return shade_with(rgb, gradient(pos), dir);
-}
-
-// `shade` with the gradient at the sample given.
-fn shade_with(rgb: vec3f, g: vec3f, dir: vec3f) -> vec3f {
-    let len = length(g);
-    if (len <= p.spacing.w) {
-        return rgb;
-    }
-    let ndl = abs(dot(g / len, -dir));
-    return rgb * (p.light.x + p.light.y * ndl) + vec3f(p.light.z * pow(ndl, p.light.w));
+    let gc = grad_consts();
+    return shade_at(gc, rgb, gradient_at(gc, pos), dir);
 }
 
 // Two table entries and a lerp: exactly the CPU twin's lut_lookup (no

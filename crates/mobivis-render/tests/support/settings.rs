@@ -3,6 +3,8 @@
 //! over the data range, the isosurface at 45 % of it, half-voxel steps.
 
 use mobivis_data::{Camera, Lighting, Orbit, RaycastSettings, RenderMode, TransferFunction, Volume};
+use mobivis_render::volume::{BackdropTexture, ShadowTexture, SkipTexture};
+use mobivis_render::{VolumeInputs, VolumeRaycaster, VolumeTexture};
 
 /// The test settings of `vol` in `mode` from `camera`, `size`² pixels.
 pub(crate) fn settings(vol: &Volume, mode: RenderMode, camera: Camera, size: u32, jitter: bool) -> RaycastSettings {
@@ -48,4 +50,29 @@ pub(crate) fn paths(gpu: &mobivis_gpu::Gpu) -> Vec<mobivis_render::volume::Volum
         v.push(VolumePath::Texture3d);
     }
     v
+}
+
+/// What a test frame binds besides the volume and its transfer function.
+#[allow(dead_code)]
+#[derive(Default, Clone, Copy)]
+pub(crate) struct Extra<'a> {
+    pub(crate) skip: Option<&'a SkipTexture>,
+    pub(crate) backdrop: Option<&'a BackdropTexture>,
+    pub(crate) shadow: Option<&'a ShadowTexture>,
+}
+
+/// One GPU frame of `tex` with `s` and `extra`, read back (RGBA8).
+#[allow(dead_code)]
+pub(crate) fn gpu_frame(
+    gpu: &mobivis_gpu::Gpu,
+    c: &VolumeRaycaster,
+    tex: &VolumeTexture,
+    s: &RaycastSettings,
+    extra: Extra<'_>,
+) -> Vec<u8> {
+    let lut = c.lut_table(gpu, tex, s).unwrap();
+    let target = mobivis_gpu::OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
+    let inputs = VolumeInputs { vol: tex, lut: &lut, skip: extra.skip, backdrop: extra.backdrop, shadow: extra.shadow };
+    mobivis_render::render_volume_frame_with(gpu, c, &inputs, s, &target).unwrap();
+    target.read(gpu).unwrap()
 }
