@@ -13,7 +13,11 @@
 //!   refused;
 //! - [`auth`]: the session token (random, or given), compared in constant
 //!   time, read from `?token=` or an `Authorization: Bearer` header;
-//! - [`encode`]: RGBA frames to JPEG at a chosen quality.
+//! - [`encode`]: RGBA frames to JPEG at a chosen quality;
+//! - [`session`]: one client's session without the network — the view its
+//!   inputs build, flow control (at most two frames unacknowledged), the
+//!   message rate limit, input-to-frame latency and the JPEG quality from the
+//!   measured bandwidth.
 //!
 //! Contract: no GPU, no sockets, no file reads beyond listing the data
 //! folder. Depends on `mobivis-data`, `serde`, `jpeg-encoder`, `getrandom`.
@@ -22,3 +26,4 @@ pub mod auth;
 pub mod catalog;
 pub mod encode;
 pub mod protocol;
+pub mod session;
