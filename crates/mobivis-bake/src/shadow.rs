@@ -64,12 +64,13 @@ pub fn shadow_grid(vol: &Volume, s: &RaycastSettings, range: (f32, f32), light: 
     let t = cell[a] / light[a].abs();
     let path_voxels = t / min_spacing;
     let (nb, nc) = (n[b], n[c]);
-    let index = |ia: usize, ib: usize, ic: usize| {
-        let mut ijk = [0usize; 3];
-        ijk[a] = ia;
-        ijk[b] = ib;
-        ijk[c] = ic;
-        (ijk[2] * ny + ijk[1]) * nx + ijk[0]
+    // Grid indices (x, y, z) of slice ia's in-slice point (ib, ic).
+    let ijk = |ia: usize, ib: usize, ic: usize| {
+        let mut v = [0usize; 3];
+        v[a] = ia;
+        v[b] = ib;
+        v[c] = ic;
+        v
     };
     // Slices from the light's side: `order[0]` is lit.
     let order: Vec<usize> = if light[a] > 0.0 { (0..n[a]).rev().collect() } else { (0..n[a]).collect() };
@@ -80,32 +81,21 @@ pub fn shadow_grid(vol: &Volume, s: &RaycastSettings, range: (f32, f32), light: 
     let shift_b = light[b] * t / cell[b];
     let shift_c = light[c] * t / cell[c];
     for (step, &ia) in order.iter().enumerate() {
-        let slice: Vec<f32> = (0..nb * nc)
-            .into_par_iter()
-            .map(|q| {
-                if step == 0 {
-                    return 1.0;
-                }
-                let (ib, ic) = (q % nb, q / nb);
-                let (fb, fc) = (ib as f32 + shift_b, ic as f32 + shift_c);
-                bilinear_lit(&prev, nb, nc, fb, fc)
-            })
-            .collect();
-        // This slice's transmittance, and what it passes on.
-        let passed: Vec<f32> = (0..nb * nc)
+        // Each point's transmittance, and what it passes on to the next slice.
+        let (slice, passed): (Vec<f32>, Vec<f32>) = (0..nb * nc)
             .into_par_iter()
             .map(|q| {
                 let (ib, ic) = (q % nb, q / nb);
-                let mut ijk = [0usize; 3];
-                ijk[a] = ia;
-                ijk[b] = ib;
-                ijk[c] = ic;
-                let v = sample(vol, point(ijk[0], ijk[1], ijk[2]) / extent + 0.5);
-                slice[q] * (1.0 - correct_opacity(per_voxel(v), path_voxels))
+                let t =
+                    if step == 0 { 1.0 } else { bilinear_lit(&prev, nb, nc, ib as f32 + shift_b, ic as f32 + shift_c) };
+                let [x, y, z] = ijk(ia, ib, ic);
+                let v = sample(vol, point(x, y, z) / extent + 0.5);
+                (t, t * (1.0 - correct_opacity(per_voxel(v), path_voxels)))
             })
-            .collect();
+            .unzip();
         for (q, &tq) in slice.iter().enumerate() {
-            trans[index(ia, q % nb, q / nb)] = tq;
+            let [x, y, z] = ijk(ia, q % nb, q / nb);
+            trans[(z * ny + y) * nx + x] = tq;
         }
         prev = passed;
     }

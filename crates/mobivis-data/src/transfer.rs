@@ -255,12 +255,17 @@ impl TransferFunction {
     /// The rasterized 2D function over the value `range`, opacity corrected
     /// for a step of `step_voxels` voxels; `None` without one.
     pub fn table2d(&self, range: (f32, f32), step_voxels: f32) -> Option<Table2d> {
-        let units = self.units;
-        let map = move |x: f32| match units {
+        let map = |x: f32| self.to_value(x, range);
+        self.tf2d.as_ref().map(|t| t.table(range, step_voxels, map))
+    }
+
+    /// A control-point position in the function's units as a voxel value of
+    /// a volume whose value range is `range`.
+    fn to_value(&self, x: f32, range: (f32, f32)) -> f32 {
+        match self.units {
             TfUnits::Value => x,
             TfUnits::Normalized => range.0 + x * (range.1 - range.0),
-        };
-        self.tf2d.as_ref().map(|t| t.table(range, step_voxels, map))
+        }
     }
 
     /// Adds an opacity point at `x` (the function's units) with opacity `a`,
@@ -457,10 +462,7 @@ impl TransferFunction {
     /// Colour and opacity (uncorrected) at voxel value `v` of a volume whose
     /// value range is `range`.
     pub fn eval(&self, v: f32, range: (f32, f32)) -> [f32; 4] {
-        let map = |x: f32| match self.units {
-            TfUnits::Value => x,
-            TfUnits::Normalized => range.0 + x * (range.1 - range.0),
-        };
+        let map = |x: f32| self.to_value(x, range);
         let mut c: Vec<(f32, [f32; 3])> = self.color.iter().map(|p| (map(p[0]), [p[1], p[2], p[3]])).collect();
         c.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut o: Vec<(f32, [f32; 1])> = self.opacity.iter().map(|p| (map(p[0]), [p[1]])).collect();
