@@ -257,6 +257,59 @@ impl Volume {
         Vec3::new(self.dims[0] as f32, self.dims[1] as f32, self.dims[2] as f32) * self.spacing
     }
 
+    /// Whether the values look like a CT in Hounsfield units (air below
+    /// −500, bone above 300).
+    pub fn looks_like_ct(&self) -> bool {
+        let (lo, hi) = self.range;
+        lo <= -500.0 && hi >= 300.0
+    }
+
+    /// A histogram of the values in `bins` equal bins over [`Self::range`],
+    /// from at most about two million voxels (an even stride through the
+    /// grid: enough for a transfer-function editor or a threshold).
+    pub fn histogram(&self, bins: usize) -> Vec<u64> {
+        let bins = bins.max(1);
+        let (lo, hi) = self.range;
+        let mut hist = vec![0u64; bins];
+        let d = &self.data;
+        let scale = if hi > lo { bins as f32 / (hi - lo) } else { 0.0 };
+        let stride = (d.len() / 2_000_000).max(1);
+        for i in (0..d.len()).step_by(stride) {
+            let b = ((d.get(i) - lo) * scale).clamp(0.0, (bins - 1) as f32) as usize;
+            hist[b] += 1;
+        }
+        hist
+    }
+
+    /// Otsu's threshold over a 256-bin [`Self::histogram`]: the value that
+    /// best splits the voxels into two classes (the default iso value of
+    /// non-CT data).
+    pub fn otsu_threshold(&self) -> f32 {
+        let (lo, hi) = self.range;
+        if hi <= lo {
+            return lo;
+        }
+        let hist = self.histogram(256);
+        let total: u64 = hist.iter().sum();
+        let sum_all: f64 = hist.iter().enumerate().map(|(i, &c)| i as f64 * c as f64).sum();
+        let (mut w0, mut sum0, mut best, mut best_t) = (0u64, 0f64, -1f64, 0usize);
+        for (t, &c) in hist.iter().enumerate() {
+            w0 += c;
+            if w0 == 0 || w0 == total {
+                continue;
+            }
+            sum0 += t as f64 * c as f64;
+            let m0 = sum0 / w0 as f64;
+            let m1 = (sum_all - sum0) / (total - w0) as f64;
+            let between = w0 as f64 * (total - w0) as f64 * (m0 - m1).powi(2);
+            if between > best {
+                best = between;
+                best_t = t;
+            }
+        }
+        lo + (best_t as f32 + 0.5) / 256.0 * (hi - lo)
+    }
+
     /// Voxel value at integer coordinates, clamped to the grid.
     #[inline]
     pub fn voxel(&self, x: i64, y: i64, z: i64) -> f32 {

@@ -25,5 +25,8 @@
 pub mod auth;
 pub mod catalog;
 pub mod encode;
+pub mod metrics;
 pub mod protocol;
+pub mod render;
+pub mod server;
 pub mod session;

@@ -120,6 +120,22 @@ pub enum Input {
         /// Whether a gesture is under way.
         active: bool,
     },
+    /// An MPR slice: the plane across voxel axis `axis` (`x`, `y` or `z`)
+    /// at `position` (0…1 through the volume) in a grey window (voxel values;
+    /// default the dataset's range), at most `size` pixels per side
+    /// (16…2048). The server answers with a `slice` status and its JPEG.
+    Slice {
+        /// `x`, `y` or `z`.
+        axis: String,
+        /// 0…1 through the volume along `axis`.
+        position: f32,
+        /// Grey window `[lo, hi]`, voxel values.
+        #[serde(default)]
+        window: Option<[f32; 2]>,
+        /// The longest side, pixels, 16…2048.
+        #[serde(default = "default_slice_size")]
+        size: u32,
+    },
     /// The client has shown frame `frame` (flow control: the server keeps at
     /// most two frames unacknowledged).
     Ack {
@@ -135,6 +151,13 @@ fn one() -> f32 {
 fn default_target() -> f32 {
     50.0
 }
+
+fn default_slice_size() -> u32 {
+    512
+}
+
+/// The longest side of an MPR slice a client may ask for.
+pub const MAX_SLICE_SIDE: u32 = 2048;
 
 /// A dataset as clients see it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -186,6 +209,58 @@ pub enum ServerMessage {
         converged: bool,
         /// The `seq` of the newest input this frame shows.
         input_seq: Option<u64>,
+        /// That input's latency as the server measured it: from its arrival
+        /// to this frame's send, ms.
+        #[serde(default)]
+        latency_ms: Option<f64>,
+        /// The image format of the binary message: `jpeg`.
+        #[serde(default = "jpeg_format")]
+        format: String,
+    },
+    /// The dataset now shown (after `hello` and after each `dataset` input):
+    /// what a transfer-function editor and an MPR view need.
+    Dataset {
+        /// The catalog name.
+        name: String,
+        /// Voxels along x, y, z (as loaded; the GPU may hold fewer).
+        dims: [u32; 3],
+        /// Voxel spacing, mm.
+        spacing: [f32; 3],
+        /// Smallest and largest voxel value.
+        range: [f32; 2],
+        /// Voxel counts in equal bins over `range`.
+        histogram: Vec<u64>,
+        /// The transfer function in use (the TF file format).
+        tf: serde_json::Value,
+        /// The grey window of the projection modes, voxel values.
+        window: [f32; 2],
+        /// The iso value.
+        iso: f32,
+        /// Whether the values look like CT Hounsfield units.
+        ct: bool,
+        /// How the GPU holds it (layout, format, any reduction).
+        path: String,
+    },
+    /// The transfer function now in use, after a `preset` input (what the
+    /// client's editor starts from).
+    Tf {
+        /// The function (the TF file format).
+        tf: serde_json::Value,
+    },
+    /// The status of the MPR slice whose JPEG is the next binary message.
+    Slice {
+        /// `x`, `y` or `z`.
+        axis: String,
+        /// The voxel slice shown.
+        index: u32,
+        /// Slices along `axis`.
+        count: u32,
+        /// Pixels.
+        width: u32,
+        /// Pixels.
+        height: u32,
+        /// JPEG bytes.
+        bytes: usize,
     },
     /// A refused message: the session goes on.
     Error {
@@ -194,6 +269,10 @@ pub enum ServerMessage {
         /// What was wrong, for people.
         message: String,
     },
+}
+
+fn jpeg_format() -> String {
+    "jpeg".into()
 }
 
 /// Why a client message was refused.
@@ -323,6 +402,24 @@ impl Input {
                     _ => Ok(()),
                 }
             }
+            Input::Slice { axis, position, window, size } => {
+                if !matches!(axis.as_str(), "x" | "y" | "z") {
+                    return Err(ProtocolError::OutOfRange(format!(
+                        "slice axis '{}': x, y or z",
+                        axis.chars().take(16).collect::<String>()
+                    )));
+                }
+                range("slice position", *position, 0.0, 1.0)?;
+                if let Some([lo, hi]) = window
+                    && !(lo.is_finite() && hi.is_finite() && hi > lo)
+                {
+                    return Err(ProtocolError::OutOfRange(format!("slice window {lo}…{hi} is empty")));
+                }
+                if !(16..=MAX_SLICE_SIDE).contains(size) {
+                    return Err(ProtocolError::OutOfRange(format!("slice size {size} is outside 16…{MAX_SLICE_SIDE}")));
+                }
+                Ok(())
+            }
             Input::Interact { .. } | Input::Ack { .. } => Ok(()),
         }
     }
@@ -348,6 +445,8 @@ mod tests {
             r#"{"type":"quality","width":1280,"height":720,"target_ms":40,"jpeg_quality":80}"#,
             r#"{"type":"interact","active":true}"#,
             r#"{"type":"ack","frame":12}"#,
+            r#"{"type":"slice","axis":"z","position":0.5,"window":[-100,300],"size":256}"#,
+            r#"{"type":"slice","axis":"x","position":0}"#,
         ];
         for t in texts {
             let m = parse_client(t).unwrap_or_else(|e| panic!("{t}: {e}"));
@@ -383,6 +482,10 @@ mod tests {
             (r#"{"type":"quality","width":100000,"height":720}"#, "out-of-range"),
             (r#"{"type":"quality","width":1280,"height":720,"target_ms":0}"#, "out-of-range"),
             (r#"{"type":"quality","width":1280,"height":720,"jpeg_quality":3}"#, "out-of-range"),
+            (r#"{"type":"slice","axis":"w","position":0.5}"#, "out-of-range"),
+            (r#"{"type":"slice","axis":"z","position":1.5}"#, "out-of-range"),
+            (r#"{"type":"slice","axis":"z","position":0.5,"window":[3,3]}"#, "out-of-range"),
+            (r#"{"type":"slice","axis":"z","position":0.5,"size":9000}"#, "out-of-range"),
         ];
         for (t, code) in cases {
             let e = parse_client(t).expect_err(t);
@@ -412,6 +515,8 @@ mod tests {
             pass: 0,
             converged: false,
             input_seq: Some(9),
+            latency_ms: Some(20.0),
+            format: "jpeg".into(),
         };
         let v: serde_json::Value = serde_json::to_value(&f).unwrap();
         assert_eq!(v["type"], "frame");

@@ -70,9 +70,24 @@ pub struct View {
     pub interacting: bool,
 }
 
+/// An MPR slice asked for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SliceRequest {
+    /// Voxel axis 0, 1, 2.
+    pub axis: usize,
+    /// 0…1 along it.
+    pub position: f32,
+    /// Grey window, voxel values.
+    pub window: Option<(f32, f32)>,
+    /// Longest side, pixels.
+    pub size: u32,
+}
+
 /// The transfer function asked for.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TfChoice {
+    /// The dataset's default: `ct-bone` for CT, `mr-default` otherwise.
+    Auto,
     /// A built-in preset.
     Preset(String),
     /// A function sent by the client.
@@ -82,10 +97,10 @@ pub enum TfChoice {
 impl Default for View {
     fn default() -> Self {
         View {
-            orbit: Orbit::default(),
+            orbit: Orbit { azimuth_deg: 30.0, elevation_deg: 15.0, distance: 1.0 },
             pan: [0.0; 2],
             mode: RenderMode::Composite,
-            tf: TfChoice::Preset("ct-bone".into()),
+            tf: TfChoice::Auto,
             window: None,
             iso: None,
             planes: vec![],
@@ -140,6 +155,8 @@ pub struct Session {
     pub view: View,
     /// The view changed since the last frame was planned.
     pub dirty: bool,
+    /// The newest MPR slice asked for and not yet sent.
+    pub slice: Option<SliceRequest>,
     in_flight: VecDeque<Sent>,
     next_frame: u64,
     tokens: f64,
@@ -160,8 +177,16 @@ pub struct FrameTicket {
     pub quality: u8,
     /// The newest numbered input it shows.
     pub input_seq: Option<u64>,
-    /// Input-to-frame latency of that input, ms (from its arrival to now).
-    pub latency_ms: Option<f64>,
+    /// When that input arrived.
+    pub input_at: Option<Instant>,
+}
+
+impl FrameTicket {
+    /// Input-to-frame latency of the input it answers, ms: from its
+    /// arrival to `sent`, the moment the frame went out.
+    pub fn latency_ms(&self, sent: Instant) -> Option<f64> {
+        self.input_at.map(|a| sent.saturating_duration_since(a).as_secs_f64() * 1e3)
+    }
 }
 
 impl Session {
@@ -170,6 +195,7 @@ impl Session {
         Session {
             view: View::default(),
             dirty: true,
+            slice: None,
             in_flight: VecDeque::new(),
             next_frame: 1,
             tokens: RATE_BURST,
@@ -210,6 +236,12 @@ impl Session {
                 v.jpeg_cap = jpeg_quality.unwrap_or(100);
             }
             Input::Interact { active } => v.interacting = active,
+            Input::Slice { axis, position, window, size } => {
+                let axis = ["x", "y", "z"].iter().position(|a| *a == axis).unwrap_or(2);
+                self.slice = Some(SliceRequest { axis, position, window: window.map(|[l, h]| (l, h)), size });
+                // A slice is not a change of the 3D view.
+                return Ok(());
+            }
             Input::Ack { .. } => unreachable!("handled above"),
         }
         if let Some(seq) = m.seq {
@@ -280,20 +312,37 @@ impl Session {
         q
     }
 
-    /// Plans the next frame at `now` (call when [`Self::may_send`]): its
-    /// number, quality and the input it answers; clears `dirty`.
-    pub fn plan(&mut self, interactive: bool, pixels: u64, now: Instant) -> FrameTicket {
+    /// The view to render, when it changed since last taken, and the
+    /// newest numbered input it shows (`(seq, arrival)`); clears `dirty`.
+    pub fn take_view(&mut self) -> Option<(View, Option<(u64, Instant)>)> {
+        if !self.dirty {
+            return None;
+        }
+        self.dirty = false;
         let newest = self.pending.iter().max_by_key(|p| p.1).copied();
         self.pending.clear();
-        self.dirty = false;
+        Some((self.view.clone(), newest))
+    }
+
+    /// The ticket of the next frame (call when [`Self::may_send`]): its
+    /// number, its quality, and `answers`, the newest numbered input it
+    /// shows (from [`Self::take_view`]).
+    pub fn ticket(&mut self, interactive: bool, pixels: u64, answers: Option<(u64, Instant)>) -> FrameTicket {
         let frame = self.next_frame;
         self.next_frame += 1;
         FrameTicket {
             frame,
             quality: self.quality(interactive, pixels),
-            input_seq: newest.map(|p| p.0),
-            latency_ms: newest.map(|p| now.saturating_duration_since(p.1).as_secs_f64() * 1e3),
+            input_seq: answers.map(|p| p.0),
+            input_at: answers.map(|p| p.1),
         }
+    }
+
+    /// [`Self::take_view`] and [`Self::ticket`] at once: the next frame
+    /// shows the view as it is now.
+    pub fn plan(&mut self, interactive: bool, pixels: u64) -> FrameTicket {
+        let answers = self.take_view().and_then(|(_, a)| a);
+        self.ticket(interactive, pixels, answers)
     }
 
     /// Records that frame `ticket.frame` of `bytes` went out at `now`.
@@ -329,7 +378,7 @@ mod tests {
         let t0 = Instant::now();
         let mut s = Session::new(t0);
         assert!(s.dirty, "a fresh session owes its first frame");
-        s.plan(false, 1, t0);
+        s.plan(false, 1);
         assert!(!s.dirty);
         s.apply(msg(r#"{"type":"camera","azimuth":-30,"elevation":20,"distance":0.5,"pan":[0.1,0.2]}"#), t0).unwrap();
         s.apply(msg(r#"{"type":"mode","mode":"mip"}"#), t0).unwrap();
@@ -356,7 +405,7 @@ mod tests {
         let mut s = Session::new(t0);
         for i in 1..=2 {
             assert!(s.may_send());
-            let t = s.plan(true, 1000, t0);
+            let t = s.plan(true, 1000);
             assert_eq!(t.frame, i);
             s.sent(&t, 10_000, t0);
         }
@@ -377,7 +426,7 @@ mod tests {
         assert_eq!(s.quality(true, px), INTERACTIVE_QUALITY, "no measurement yet");
         assert_eq!(s.quality(false, px), STILL_QUALITY);
         // 30 KB acked after 300 ms: 100 KB/s; 50 ms frames get 5 KB.
-        let t = s.plan(true, px, t0);
+        let t = s.plan(true, px);
         s.sent(&t, 30_000, t0);
         s.apply(msg(&format!(r#"{{"type":"ack","frame":{}}}"#, t.frame)), t0 + Duration::from_millis(300)).unwrap();
         let bw = s.bandwidth().unwrap();
@@ -397,11 +446,11 @@ mod tests {
         let mut s = Session::new(t0);
         s.apply(msg(r#"{"type":"camera","azimuth":1,"elevation":0,"seq":5}"#), t0).unwrap();
         s.apply(msg(r#"{"type":"camera","azimuth":2,"elevation":0,"seq":6}"#), t0 + Duration::from_millis(10)).unwrap();
-        let t = s.plan(true, 100, t0 + Duration::from_millis(40));
+        let t = s.plan(true, 100);
         assert_eq!(t.input_seq, Some(6));
-        assert!((t.latency_ms.unwrap() - 30.0).abs() < 1e-6);
-        let t2 = s.plan(false, 100, t0 + Duration::from_millis(80));
-        assert_eq!((t2.input_seq, t2.latency_ms), (None, None), "each input is answered once");
+        assert!((t.latency_ms(t0 + Duration::from_millis(40)).unwrap() - 30.0).abs() < 1e-6);
+        let t2 = s.plan(false, 100);
+        assert_eq!((t2.input_seq, t2.latency_ms(t0)), (None, None), "each input is answered once");
     }
 
     #[test]

@@ -12,6 +12,7 @@ mod info;
 mod mpr;
 mod render;
 mod scene;
+mod serve;
 mod view;
 
 use std::path::PathBuf;
@@ -58,6 +59,8 @@ enum Command {
         #[arg(long, default_value = "384x384")]
         size: String,
     },
+    /// The render server: streams volumes to phone browsers over HTTP + WebSocket (prints the URL to open).
+    Serve(Box<serve::ServeArgs>),
     /// Benchmarks: a table for people and JSON for machines.
     Bench {
         #[command(subcommand)]
@@ -112,6 +115,7 @@ fn main() -> ExitCode {
         Command::Render { what: RenderWhat::Ao(a) } => ao::run_render(&a),
         Command::Render { what: RenderWhat::Mpr(a) } => mpr::run(&a),
         Command::Demo { out, size } => demo::run(&out, &size),
+        Command::Serve(a) => serve::run(&a),
         Command::Bench { what: BenchWhat::Volume(a) } => bench::run(&a),
         Command::Bench { what: BenchWhat::Env(a) } => env::run_bench(&a),
         Command::Bench { what: BenchWhat::Scene(a) } => scene::run_bench(&a),

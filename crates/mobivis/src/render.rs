@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Result;
-use mobivis_data::bricks::{BRICK, BrickGrid};
+use mobivis_data::bricks::BrickGrid;
 use mobivis_data::gpu_volume::{Compress, SliceCodec, TexelFormat, VolumeAsset, VolumeCodec, VolumeRequest};
 use mobivis_data::raycast::ShadowGrid;
 use mobivis_data::{RaycastSettings, Volume};
@@ -11,9 +11,9 @@ use mobivis_gpu::{Gpu, GpuError, OffscreenTarget};
 use mobivis_io::{RawParams, ReadOptions};
 use mobivis_render::frame::FrameStats;
 use mobivis_render::volume::VolumePath;
+use mobivis_render::volume::{FrameInputs, ShadowTexture, brick_grid};
 use mobivis_render::volume::{ProgressiveRenderer, RefineFrame, SliceRenderer, SliceVolume};
-use mobivis_render::volume::{ShadowTexture, SkipTexture};
-use mobivis_render::{VolumeInputs, VolumeRaycaster, VolumeTexture, render_volume_frame_with};
+use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame_with};
 
 use crate::errors::bad;
 use crate::view::{Geometry, ViewArgs, parse_list, prepare};
@@ -425,45 +425,14 @@ impl GpuVolume {
     /// mode skips (composite, iso), the brick occupancy (timed: the
     /// rebuild a transfer-function edit costs).
     pub(crate) fn inputs(&self, gpu: &Gpu, vol: &Volume, s: &RaycastSettings, skip: bool) -> Result<FrameInputs> {
-        let tex = self.texture();
-        let lut = self.caster.lut_table(gpu, tex, s)?;
-        let mut inputs =
-            FrameInputs { lut, skip: None, occupancy: None, occupancy_ms: None, skip_note: None, shadow: None };
-        if skip && matches!(self.kind, Kind::Ray(_)) {
-            let grid = self.grid(vol);
-            let margin = (tex.range.1 - tex.range.0) / (1u64 << tex.encoding.bits.min(16)) as f32;
-            let t = std::time::Instant::now();
-            if let Some(occ) = grid.occupancy(s, tex.range, margin) {
-                inputs.occupancy_ms = Some(t.elapsed().as_secs_f64() * 1e3);
-                let empty = occ.iter().filter(|&&o| o == 0).count() as f64 / occ.len().max(1) as f64;
-                if empty < MIN_EMPTY_FRACTION {
-                    // Checking bricks costs more than the few it could jump.
-                    inputs.skip_note = Some(format!(
-                        "empty-space skipping off: {:.1} % of the bricks are empty for this transfer function \
-                         (it pays from {:.0} %)",
-                        empty * 100.0,
-                        MIN_EMPTY_FRACTION * 100.0
-                    ));
-                } else {
-                    inputs.skip = Some(SkipTexture::new(gpu, grid, &occ)?);
-                }
-                inputs.occupancy = Some(occ);
-            }
-        }
-        Ok(inputs)
+        let grid = (skip && matches!(self.kind, Kind::Ray(_))).then(|| self.grid(vol));
+        Ok(FrameInputs::build(gpu, &self.caster, self.texture(), s, grid)?)
     }
 
     /// The brick grid of `vol` (the volume this was made from) as the GPU
     /// holds it — of the downsampled voxels where the upload reduced them.
     pub(crate) fn grid(&self, vol: &Volume) -> &BrickGrid {
-        self.grid.get_or_init(|| {
-            let dims = self.texture().dims;
-            if dims == vol.dims() {
-                BrickGrid::build(vol, BRICK)
-            } else {
-                BrickGrid::build(&vol.downsample([0, 1, 2].map(|i| vol.dims()[i].div_ceil(dims[i]))), BRICK)
-            }
-        })
+        self.grid.get_or_init(|| brick_grid(vol, self.texture().dims))
     }
 
     /// Renders one frame of `vol` (the volume this was made from) and reads it back.
@@ -496,32 +465,6 @@ impl GpuVolume {
         let target = OffscreenTarget::new(gpu, s.width, s.height, "volume frame")?;
         let stats = self.frame(gpu, &inputs, s, &target)?;
         Ok((target.read(gpu)?, stats))
-    }
-}
-
-/// Below this fraction of empty bricks, empty-space skipping is left off:
-/// on the VTK wavelet (no brick empty) checking the bricks cost 60 % more
-/// per frame than sampling them (llvmpipe, 900×900).
-const MIN_EMPTY_FRACTION: f64 = 0.1;
-
-/// What a frame binds besides the volume: the transfer-function table and
-/// the brick occupancy of empty-space skipping.
-pub(crate) struct FrameInputs {
-    pub(crate) lut: mobivis_render::volume::TransferTables,
-    pub(crate) skip: Option<SkipTexture>,
-    pub(crate) occupancy: Option<Vec<u8>>,
-    /// Milliseconds the occupancy took to rebuild from the grid.
-    pub(crate) occupancy_ms: Option<f64>,
-    /// Why skipping is off although asked for, if it is.
-    pub(crate) skip_note: Option<String>,
-    /// Volume shadows, where on.
-    pub(crate) shadow: Option<ShadowTexture>,
-}
-
-impl FrameInputs {
-    /// What the ray caster binds of these for the volume `vol`.
-    pub(crate) fn for_volume<'a>(&'a self, vol: &'a VolumeTexture) -> VolumeInputs<'a> {
-        VolumeInputs { vol, lut: &self.lut, skip: self.skip.as_ref(), backdrop: None, shadow: self.shadow.as_ref() }
     }
 }
 

@@ -91,45 +91,6 @@ pub(crate) fn parse_size(s: &str) -> Result<(u32, u32)> {
     Ok((w, h))
 }
 
-/// Whether a volume looks like a CT in Hounsfield units.
-pub(crate) fn looks_like_ct(vol: &Volume) -> bool {
-    let (lo, hi) = vol.range();
-    lo <= -500.0 && hi >= 300.0
-}
-
-/// Otsu's threshold over a 256-bin histogram of the voxel values.
-pub(crate) fn otsu(vol: &Volume) -> f32 {
-    let (lo, hi) = vol.range();
-    if hi <= lo {
-        return lo;
-    }
-    let mut hist = [0u64; 256];
-    let d = vol.data();
-    let stride = (d.len() / 2_000_000).max(1);
-    for i in (0..d.len()).step_by(stride) {
-        let b = (((d.get(i) - lo) / (hi - lo)) * 255.0).clamp(0.0, 255.0) as usize;
-        hist[b] += 1;
-    }
-    let total: u64 = hist.iter().sum();
-    let sum_all: f64 = hist.iter().enumerate().map(|(i, &c)| i as f64 * c as f64).sum();
-    let (mut w0, mut sum0, mut best, mut best_t) = (0u64, 0f64, -1f64, 0usize);
-    for (t, &c) in hist.iter().enumerate() {
-        w0 += c;
-        if w0 == 0 || w0 == total {
-            continue;
-        }
-        sum0 += t as f64 * c as f64;
-        let m0 = sum0 / w0 as f64;
-        let m1 = (sum_all - sum0) / (total - w0) as f64;
-        let between = w0 as f64 * (total - w0) as f64 * (m0 - m1).powi(2);
-        if between > best {
-            best = between;
-            best_t = t;
-        }
-    }
-    lo + (best_t as f32 + 0.5) / 256.0 * (hi - lo)
-}
-
 /// The transfer function the options ask for, or the default for the data,
 /// with `--tf-wl` and `--colormap` applied.
 pub(crate) fn transfer_function(vol: &Volume, a: &ViewArgs) -> Result<TransferFunction> {
@@ -154,7 +115,7 @@ fn base_transfer_function(vol: &Volume, a: &ViewArgs) -> Result<TransferFunction
     }
     let name = match &a.preset {
         Some(p) => p.as_str(),
-        None if looks_like_ct(vol) => "ct-bone",
+        None if vol.looks_like_ct() => "ct-bone",
         None => "mr-default",
     };
     TransferFunction::preset(name).map_err(|e| bad(format!("--preset: {e}")))
@@ -273,7 +234,7 @@ pub(crate) fn prepare(vol: &Volume, geom: Geometry, a: &ViewArgs) -> Result<Prep
         };
         (w, h, camera, a.step.unwrap_or(0.5) * min_sp, !a.no_jitter)
     };
-    let iso = a.iso.unwrap_or_else(|| if looks_like_ct(vol) { 300.0 } else { otsu(vol) });
+    let iso = a.iso.unwrap_or_else(|| if vol.looks_like_ct() { 300.0 } else { vol.otsu_threshold() });
     let preset = if a.tf.is_some() {
         format!("file {}", a.tf.as_ref().map(|p| p.display().to_string()).unwrap_or_default())
     } else {

@@ -1,11 +1,13 @@
 //! Volume rendering: the GPU twin of a [`Volume`](mobivis_data::Volume) and the ray caster.
 
+mod inputs;
 mod progressive;
 mod slices;
 mod texture;
 
 pub use slices::{MAX_PLANES, SLICES_WGSL, SliceRenderer, SliceVolume};
 
+pub use inputs::{FrameInputs, MIN_EMPTY_FRACTION, brick_grid};
 pub use progressive::{ProgressiveRenderer, RefineFrame};
 
 pub use texture::{

@@ -102,6 +102,16 @@ impl ProgressiveRenderer {
         })
     }
 
+    /// The image of the frame `plan` as rendered: an interactive frame's
+    /// reduced-resolution target (what a remote client upsamples itself,
+    /// at a fraction of the bytes), else [`Self::output`].
+    pub fn rendered(&self, plan: &FramePlan) -> &OffscreenTarget {
+        match (&self.low, plan.interactive) {
+            (Some(low), true) => low,
+            _ => &self.output,
+        }
+    }
+
     /// Renders `plan` of `settings` (whose width and height are the full
     /// resolution) into [`Self::output`] and waits for it.
     pub fn render(

@@ -1,0 +1,416 @@
+//! The render server end to end on loopback, with a Rust WebSocket client
+//! (tokio-tungstenite): auth, the first frame, what it shows against the
+//! CPU reference, bad input, the session cap, idle timeouts, and 8
+//! sessions at once for 30 s (`MOBIVIS_REMOTE_SOAK_S` to change).
+
+use std::collections::HashMap;
+use std::io::{Read, Write};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt, StreamExt};
+use mobivis_remote::auth::Token;
+use mobivis_remote::server::{RunningServer, ServerConfig};
+use mobivis_remote::session::View;
+use serde_json::{Value, json};
+use tokio::net::TcpStream;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::{self, Message};
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+
+const TOKEN: &str = "test-token-0123456789abcdef";
+
+/// A data folder with one phantom volume (48³ Shepp-Logan, NRRD float).
+fn data_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("mobivis-remote-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let vol = phantom();
+    let [x, y, z] = vol.dims();
+    let mut bytes = format!(
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: {x} {y} {z}\nspacings: 1 1 1\nencoding: raw\nendian: little\n\n"
+    )
+    .into_bytes();
+    for i in 0..vol.data().len() {
+        bytes.extend_from_slice(&vol.data().get(i).to_le_bytes());
+    }
+    std::fs::write(dir.join("phantom.nrrd"), bytes).unwrap();
+    dir
+}
+
+fn phantom() -> mobivis_data::Volume {
+    mobivis_data::synthetic::shepp_logan(48)
+}
+
+/// A server on an ephemeral loopback port, or `None` (skipped) without a GPU.
+fn server(tag: &str, f: impl FnOnce(&mut ServerConfig)) -> Option<RunningServer> {
+    mobivis_gpu::test_gpu()?;
+    let mut c = ServerConfig {
+        data: data_dir(tag),
+        bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+        token: Some(Token::new(TOKEN).unwrap()),
+        ..Default::default()
+    };
+    f(&mut c);
+    Some(mobivis_remote::server::start(c).expect("server starts"))
+}
+
+type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
+
+async fn connect(addr: SocketAddr) -> Ws {
+    let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws?token={TOKEN}")).await.expect("connects");
+    ws
+}
+
+/// What the server sent, a frame or slice status joined to its image.
+#[derive(Debug)]
+enum Event {
+    Json(Value),
+    Image(Value, Vec<u8>),
+    Closed(Option<u16>),
+}
+
+async fn next(ws: &mut Ws) -> Event {
+    let read = async {
+        loop {
+            match ws.next().await {
+                None => return Event::Closed(None),
+                Some(Err(_)) => return Event::Closed(None),
+                Some(Ok(Message::Close(c))) => return Event::Closed(c.map(|c| c.code.into())),
+                Some(Ok(Message::Text(t))) => {
+                    let v: Value = serde_json::from_str(t.as_str()).expect("the server sends JSON text");
+                    if v["type"] == "frame" || v["type"] == "slice" {
+                        match ws.next().await {
+                            Some(Ok(Message::Binary(b))) => return Event::Image(v, b.to_vec()),
+                            other => panic!("a {} status is followed by its image, not {other:?}", v["type"]),
+                        }
+                    }
+                    return Event::Json(v);
+                }
+                Some(Ok(_)) => continue,
+            }
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(60), read).await.expect("the server answers within 60 s")
+}
+
+async fn send(ws: &mut Ws, v: Value) {
+    ws.send(Message::Text(v.to_string().into())).await.unwrap();
+}
+
+/// Reads until `want` matches, acking frames on the way; returns the match.
+async fn until(ws: &mut Ws, mut want: impl FnMut(&Event) -> bool) -> Event {
+    loop {
+        let e = next(ws).await;
+        if let Event::Image(s, _) = &e
+            && s["type"] == "frame"
+        {
+            send(ws, json!({"type": "ack", "frame": s["frame"]})).await;
+        }
+        if want(&e) {
+            return e;
+        }
+        if let Event::Closed(c) = e {
+            panic!("closed ({c:?}) before the expected message");
+        }
+    }
+}
+
+fn http_status(addr: SocketAddr, path: &str, auth: Option<&str>) -> (u16, String) {
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    let auth = auth.map(|t| format!("Authorization: Bearer {t}\r\n")).unwrap_or_default();
+    write!(s, "GET {path} HTTP/1.1\r\nHost: {addr}\r\n{auth}Connection: close\r\n\r\n").unwrap();
+    let mut text = String::new();
+    s.read_to_string(&mut text).unwrap();
+    let code = text.split(' ').nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
+    (code, text)
+}
+
+fn ws_refusal(addr: SocketAddr, url: &str, header: Option<&str>) -> u16 {
+    let mut req = format!("ws://{addr}{url}").into_client_request().unwrap();
+    if let Some(h) = header {
+        req.headers_mut().insert("Authorization", h.parse().unwrap());
+    }
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    match rt.block_on(tokio_tungstenite::connect_async(req)) {
+        Ok(_) => 101,
+        Err(tungstenite::Error::Http(r)) => r.status().as_u16(),
+        Err(e) => panic!("{e}"),
+    }
+}
+
+#[test]
+fn a_wrong_or_missing_token_gets_401_on_http_and_on_the_websocket() {
+    let Some(srv) = server("auth", |_| {}) else { return };
+    let a = srv.addr;
+    for path in ["/", "/app.js", "/metrics", "/api/datasets", "/nothing-here"] {
+        assert_eq!(http_status(a, path, None).0, 401, "{path} without a token");
+        assert_eq!(http_status(a, &format!("{path}?token=wrong-token-0000000000"), None).0, 401, "{path}");
+        assert_eq!(http_status(a, path, Some("wrong-token-0000000000")).0, 401, "{path} with a wrong header");
+    }
+    let (code, page) = http_status(a, &format!("/?token={TOKEN}"), None);
+    assert_eq!(code, 200);
+    assert!(page.contains(&format!("app.js?token={TOKEN}")), "the page hands the token on");
+    assert!(page.to_ascii_lowercase().contains("referrer-policy: no-referrer"));
+    let (code, metrics) = http_status(a, "/metrics", Some(TOKEN));
+    assert_eq!(code, 200);
+    assert!(metrics.contains("mobivis_sessions 0"));
+    let (code, list) = http_status(a, "/api/datasets", Some(TOKEN));
+    assert!(code == 200 && list.contains(r#"{"name":"phantom","kind":"volume"}"#), "{list}");
+    assert!(!list.contains(std::env::temp_dir().to_string_lossy().as_ref()), "paths never leave the server");
+    // The WebSocket upgrade: token in the URL or the header, else 401.
+    assert_eq!(ws_refusal(a, "/ws", None), 401);
+    assert_eq!(ws_refusal(a, "/ws?token=wrong-token-0000000000", None), 401);
+    assert_eq!(ws_refusal(a, "/ws", Some("Bearer wrong-token-0000000000")), 401);
+    assert_eq!(ws_refusal(a, "/ws", Some(&format!("Bearer {TOKEN}"))), 101);
+    assert_eq!(ws_refusal(a, &format!("/ws?token={TOKEN}"), None), 101);
+    srv.shutdown();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_sends_nothing_gets_a_first_frame_of_the_default_dataset() {
+    let Some(srv) = server("first", |_| {}) else { return };
+    let mut ws = connect(srv.addr).await;
+    let Event::Json(hello) = next(&mut ws).await else { panic!("hello first") };
+    assert_eq!((hello["type"].as_str(), hello["protocol"].as_u64()), (Some("hello"), Some(1)));
+    assert_eq!(hello["dataset"], "phantom");
+    let Event::Json(d) = next(&mut ws).await else { panic!("then the dataset") };
+    assert_eq!((d["type"].as_str(), d["name"].as_str()), (Some("dataset"), Some("phantom")));
+    assert_eq!(d["dims"], json!([48, 48, 48]));
+    assert_eq!(d["histogram"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).sum::<u64>(), 48 * 48 * 48);
+    let Event::Image(f, jpeg) = next(&mut ws).await else { panic!("then a frame") };
+    assert_eq!(f["frame"], 1);
+    assert_eq!(f["bytes"].as_u64().unwrap() as usize, jpeg.len());
+    let img = image::load_from_memory_with_format(&jpeg, image::ImageFormat::Jpeg).expect("a JPEG").to_rgb8();
+    assert_eq!(
+        (img.width() as u64, img.height() as u64),
+        (f["width"].as_u64().unwrap(), f["height"].as_u64().unwrap())
+    );
+    // The first frame is interactive (reduced); the default view is 1280×720.
+    assert!(f["interactive"].as_bool().unwrap() && img.width() < 1280 && img.width() * 9 == img.height() * 16);
+    srv.shutdown();
+}
+
+fn psnr(a: &[u8], b: &[u8]) -> f64 {
+    let mse = a.iter().zip(b).map(|(&x, &y)| (x as f64 - y as f64).powi(2)).sum::<f64>() / a.len() as f64;
+    10.0 * (255.0f64 * 255.0 / mse.max(1e-12)).log10()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_converged_frame_matches_the_cpu_reference() {
+    let Some(srv) = server("reference", |_| {}) else { return };
+    let mut ws = connect(srv.addr).await;
+    send(&mut ws, json!({"type": "quality", "width": 96, "height": 72, "seq": 1})).await;
+    send(&mut ws, json!({"type": "camera", "azimuth": 40, "elevation": 20, "distance": 0.9, "seq": 2})).await;
+    let mut last_seq = None;
+    let e = until(&mut ws, |e| match e {
+        Event::Image(s, _) if s["type"] == "frame" => {
+            if !s["input_seq"].is_null() {
+                last_seq = s["input_seq"].as_u64();
+            }
+            last_seq == Some(2) && s["converged"] == true && s["width"] == 96
+        }
+        _ => false,
+    })
+    .await;
+    let Event::Image(status, jpeg) = e else { unreachable!() };
+    assert!(status["quality"].as_u64().unwrap() >= 90, "the still frame is high quality: {status}");
+    let got = image::load_from_memory(&jpeg).unwrap().to_rgb8().into_raw();
+    // The reference: the CPU ray caster at the lattice the four passes
+    // sample together (step / 4).
+    let vol = phantom();
+    let view = View {
+        size: (96, 72),
+        orbit: mobivis_data::Orbit { azimuth_deg: 40.0, elevation_deg: 20.0, distance: 0.9 },
+        ..View::default()
+    };
+    let iso = vol.otsu_threshold();
+    let mut s = mobivis_remote::render::settings(&vol, vol.extent(), vol.spacing(), iso, &view).unwrap();
+    s.step /= 4.0;
+    s.step_voxels /= 4.0;
+    let reference: Vec<u8> =
+        mobivis_bake::raycast::render(&vol, &s).chunks(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    let db = psnr(&got, &reference);
+    println!("converged server frame vs CPU reference: {db:.1} dB");
+    // JPEG at q92 and the GPU's filtering leave ~40 dB; a wrong camera,
+    // transfer function or pass blend drops it below 25.
+    assert!(db > 30.0, "{db:.1} dB");
+    srv.shutdown();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_messages_get_an_error_and_the_session_survives() {
+    let Some(srv) = server("garbage", |_| {}) else { return };
+    let mut ws = connect(srv.addr).await;
+    send(&mut ws, json!({"type": "quality", "width": 64, "height": 48})).await;
+    let cases: Vec<(Message, &str)> = vec![
+        (Message::Text("{".into()), "bad-json"),
+        (Message::Text("\"hello\"".into()), "bad-message"),
+        (Message::Text(r#"{"type":"camera","azimuth":"left","elevation":0}"#.into()), "bad-message"),
+        (Message::Text(r#"{"type":"teleport"}"#.into()), "bad-message"),
+        (Message::Text(r#"{"type":"camera","azimuth":0,"elevation":200}"#.into()), "out-of-range"),
+        (Message::Text(r#"{"type":"quality","width":99999,"height":10}"#.into()), "out-of-range"),
+        (Message::Binary(vec![1u8, 2, 3].into()), "binary"),
+        (Message::Text(format!(r#"{{"type":"mode","mode":"{}"}}"#, "x".repeat(300_000)).into()), "too-large"),
+        (Message::Text(r#"{"type":"dataset","name":"../../etc/passwd"}"#.into()), "out-of-range"),
+        (Message::Text(r#"{"type":"dataset","name":"/etc/passwd"}"#.into()), "out-of-range"),
+        (Message::Text(r#"{"type":"dataset","name":"no-such-thing"}"#.into()), "dataset"),
+        (Message::Text(r#"{"type":"ack","frame":12345}"#.into()), "unknown-ack"),
+    ];
+    for (m, code) in cases {
+        let shown = format!("{m:?}").chars().take(80).collect::<String>();
+        ws.send(m).await.unwrap();
+        let e = until(&mut ws, |e| matches!(e, Event::Json(v) if v["type"] == "error")).await;
+        let Event::Json(v) = e else { unreachable!() };
+        assert_eq!(v["code"], code, "{shown}: {v}");
+        assert!(!v["message"].as_str().unwrap().is_empty());
+        if code == "out-of-range" && shown.contains("passwd") {
+            assert!(v["message"].as_str().unwrap().contains("no paths"), "{v}");
+        }
+    }
+    // Still alive: a numbered input is answered by a frame.
+    send(&mut ws, json!({"type": "camera", "azimuth": 10, "elevation": 5, "seq": 99})).await;
+    until(&mut ws, |e| matches!(e, Event::Image(s, _) if s["input_seq"] == 99)).await;
+    // Over 1 MiB the server closes the connection with 1009 (documented).
+    // The server may close while the client is still writing: a reset.
+    let _ = ws.send(Message::Text("x".repeat(2 << 20).into())).await;
+    let closed = loop {
+        if let Event::Closed(c) = next(&mut ws).await {
+            break c;
+        }
+    };
+    assert!(matches!(closed, Some(1009) | None), "{closed:?}");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(srv.sessions(), 0, "the session is gone");
+    let metrics = srv.metrics();
+    assert!(metrics.contains("mobivis_errors_total{code=\"bad-json\"} 1"), "{metrics}");
+    srv.shutdown();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sessions_over_the_cap_get_503_and_silent_ones_are_closed() {
+    let Some(srv) = server("cap", |c| {
+        c.max_sessions = 2;
+        c.idle_timeout = Duration::from_secs(2);
+    }) else {
+        return;
+    };
+    let mut a = connect(srv.addr).await;
+    let _b = connect(srv.addr).await;
+    let addr = srv.addr;
+    let code =
+        tokio::task::spawn_blocking(move || ws_refusal(addr, &format!("/ws?token={TOKEN}"), None)).await.unwrap();
+    assert_eq!(code, 503);
+    // `a` stays silent (no acks either): closed after the idle timeout.
+    let t = Instant::now();
+    let closed = loop {
+        match next(&mut a).await {
+            Event::Closed(c) => break c,
+            _ => continue,
+        }
+    };
+    assert_eq!(closed, Some(1000));
+    assert!(t.elapsed() < Duration::from_secs(10));
+    srv.shutdown();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_mpr_slice_comes_back_as_a_grey_jpeg() {
+    let Some(srv) = server("slice", |_| {}) else { return };
+    let mut ws = connect(srv.addr).await;
+    send(&mut ws, json!({"type": "slice", "axis": "z", "position": 0.5, "size": 96})).await;
+    let e = until(&mut ws, |e| matches!(e, Event::Image(s, _) if s["type"] == "slice")).await;
+    let Event::Image(s, jpeg) = e else { unreachable!() };
+    assert_eq!((s["index"].as_u64(), s["count"].as_u64()), (Some(24), Some(48)));
+    let got = image::load_from_memory(&jpeg).unwrap().to_luma8();
+    assert_eq!((got.width(), got.height()), (96, 96));
+    // Against the slice computed here from the same voxels.
+    let vol = phantom();
+    let req = mobivis_remote::session::SliceRequest { axis: 2, position: 0.5, window: None, size: 96 };
+    let want = mobivis_remote::render::mpr_slice(&vol, &req, vol.range());
+    let want: Vec<u8> = want.rgba.chunks(4).map(|p| p[0]).collect();
+    let db = psnr(got.as_raw(), &want);
+    assert!(db > 35.0, "{db:.1} dB");
+    srv.shutdown();
+}
+
+/// One client of the soak: camera moves every 50 ms, acks every frame;
+/// returns its client-measured latencies, inputs sent and frames received.
+async fn soak_client(addr: SocketAddr, secs: f64, index: usize) -> (Vec<f64>, u64, u64) {
+    let (mut sink, mut stream) = connect(addr).await.split();
+    let out = |v: Value| Message::Text(v.to_string().into());
+    sink.send(out(json!({"type": "quality", "width": 160, "height": 120, "target_ms": 50}))).await.unwrap();
+    let mut sent: HashMap<u64, Instant> = HashMap::new();
+    let (mut seq, mut answered, mut frames) = (0u64, 0u64, 0u64);
+    let mut latencies = Vec::new();
+    let start = Instant::now();
+    let mut tick = tokio::time::interval(Duration::from_millis(50));
+    loop {
+        tokio::select! {
+            _ = tick.tick() => {
+                let moving = start.elapsed().as_secs_f64() < secs;
+                if moving {
+                    seq += 1;
+                    sent.insert(seq, Instant::now());
+                    let az = (index * 45) as f64 + seq as f64 * 3.0;
+                    sink.send(out(json!({"type": "camera", "azimuth": az, "elevation": 10, "seq": seq}))).await.unwrap();
+                } else if answered == seq {
+                    break;
+                }
+                assert!(start.elapsed().as_secs_f64() < secs + 30.0, "session {index}: input {seq} unanswered ({answered})");
+            }
+            m = stream.next() => match m {
+                Some(Ok(Message::Text(t))) => {
+                    let v: Value = serde_json::from_str(t.as_str()).unwrap();
+                    match v["type"].as_str() {
+                        Some("frame") => {
+                            frames += 1;
+                            sink.send(out(json!({"type": "ack", "frame": v["frame"]}))).await.unwrap();
+                            if let Some(q) = v["input_seq"].as_u64() {
+                                assert!(q >= answered, "session {index}: answers go forward");
+                                answered = q;
+                                if let Some(t) = sent.remove(&q) {
+                                    latencies.push(t.elapsed().as_secs_f64() * 1e3);
+                                }
+                                sent.retain(|&k, _| k > q);
+                            }
+                        }
+                        Some("error") => panic!("session {index}: {v}"),
+                        _ => {}
+                    }
+                }
+                Some(Ok(Message::Binary(_) | Message::Ping(_) | Message::Pong(_))) => {}
+                other => panic!("session {index} dropped: {other:?}"),
+            }
+        }
+    }
+    sink.send(Message::Close(None)).await.ok();
+    (latencies, seq, frames)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn eight_sessions_for_thirty_seconds_drop_none_and_answer_every_input() {
+    let Some(srv) = server("soak", |_| {}) else { return };
+    let secs: f64 = std::env::var("MOBIVIS_REMOTE_SOAK_S").ok().and_then(|s| s.parse().ok()).unwrap_or(30.0);
+    let tasks: Vec<_> = (0..8).map(|i| tokio::spawn(soak_client(srv.addr, secs, i))).collect();
+    let mut all = Vec::new();
+    let (mut inputs, mut frames) = (0, 0);
+    for t in tasks {
+        let (l, n, f) = t.await.expect("no session failed");
+        assert!(!l.is_empty());
+        all.extend(l);
+        inputs += n;
+        frames += f;
+    }
+    all.sort_by(f64::total_cmp);
+    let p = |q: f64| all[((all.len() - 1) as f64 * q).round() as usize];
+    println!(
+        "8 sessions × {secs} s at 160×120: {inputs} inputs, {frames} frames, input-to-frame latency p50 {:.1} ms, \
+         p95 {:.1} ms (client-measured)",
+        p(0.5),
+        p(0.95)
+    );
+    assert!(srv.metrics().contains("mobivis_sessions_total 8"));
+    srv.shutdown();
+}
