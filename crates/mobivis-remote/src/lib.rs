@@ -1,28 +1,32 @@
-//! # mobivis-remote — the render server's foundations
+//! # mobivis-remote — the render server
 //!
-//! What a render server (`mobivis serve`) and its clients agree on, free of
-//! any network stack so each piece is tested on its own:
+//! `mobivis serve`: volumes rendered on the server's GPU and streamed as
+//! JPEG frames to a phone's browser over a WebSocket, with touch
+//! interaction, transfer-function editing and adaptive quality.
 //!
-//! - [`protocol`]: the typed JSON messages a client sends (camera, mode,
-//!   transfer function, clip planes, dataset choice, quality hints, frame
-//!   acks) and the server answers with (hello, frame status, errors), each
-//!   parsed with size and range limits into a clear error — the protocol is
-//!   documented in `docs/remote-protocol.md`;
-//! - [`catalog`]: the datasets under the server's data folder, listed and
-//!   chosen **by name** — clients never send paths, and a path-like name is
-//!   refused;
-//! - [`auth`]: the session token (random, or given), compared in constant
-//!   time, read from `?token=` or an `Authorization: Bearer` header;
-//! - [`encode`]: RGBA frames to JPEG at a chosen quality;
-//! - [`session`]: one client's session without the network — the view its
-//!   inputs build, flow control (at most two frames unacknowledged), the
-//!   message rate limit, input-to-frame latency and the JPEG quality from the
-//!   measured bandwidth.
+//! - [`server`]: HTTP + WebSocket (axum) on a tokio runtime; one render
+//!   thread owns the GPU and serves the sessions round-robin; the token on
+//!   every request, session cap, idle timeouts, `/metrics`; the browser
+//!   client of `web/` compiled in;
+//! - [`render`]: the GPU side — datasets loaded once and shared, each
+//!   session's view turned into ray-cast settings, the interaction quality
+//!   controller and progressive refinement, MPR slices;
+//! - [`session`]: one client's session without the network — its view,
+//!   flow control (at most two frames unacknowledged), rate limit,
+//!   input-to-frame latency, JPEG quality from the measured bandwidth;
+//! - [`protocol`]: the typed JSON messages and their checks
+//!   (`docs/remote-protocol.md` is the user's copy);
+//! - [`catalog`]: the datasets under `--data`, chosen **by name** — clients
+//!   never send paths;
+//! - [`auth`]: the token, compared in constant time;
+//! - [`encode`]: RGBA frames to JPEG; [`metrics`]: Prometheus text;
+//! - [`bench`]: the WebSocket clients of `mobivis bench remote`.
 //!
-//! Contract: no GPU, no sockets, no file reads beyond listing the data
-//! folder. Depends on `mobivis-data`, `serde`, `jpeg-encoder`, `getrandom`.
+//! Contract: nothing outside `--data` is read, no path reaches a client,
+//! and only the render thread touches the GPU.
 
 pub mod auth;
+pub mod bench;
 pub mod catalog;
 pub mod encode;
 pub mod metrics;

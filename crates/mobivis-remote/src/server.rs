@@ -31,6 +31,7 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
+use axum::serve::ListenerExt;
 use futures_util::{SinkExt, StreamExt};
 use mobivis_gpu::Gpu;
 use mobivis_render::VolumeRaycaster;
@@ -179,6 +180,8 @@ pub struct RunningServer {
     pub addr: SocketAddr,
     /// Its token.
     pub token: Token,
+    /// The GPU it renders on.
+    pub capabilities: mobivis_gpu::Capabilities,
     shared: Arc<Shared>,
     shutdown: Option<tokio::sync::oneshot::Sender<()>>,
     net: Option<std::thread::JoinHandle<Result<(), String>>>,
@@ -284,7 +287,7 @@ pub fn start(config: ServerConfig) -> Result<RunningServer, ServerError> {
                 .and_then(|gpu| VolumeRaycaster::new(&gpu).map(|c| (gpu, c)).map_err(|e| e.to_string()));
             match opened {
                 Ok((gpu, caster)) => {
-                    let _ = ready_tx.send(Ok(()));
+                    let _ = ready_tx.send(Ok(gpu.capabilities().clone()));
                     render_loop(&sh, &gpu, &caster);
                 }
                 Err(e) => {
@@ -293,11 +296,11 @@ pub fn start(config: ServerConfig) -> Result<RunningServer, ServerError> {
             }
         })
         .map_err(|e| ServerError::Runtime(e.to_string()))?;
-    match ready_rx.recv() {
-        Ok(Ok(())) => {}
+    let capabilities = match ready_rx.recv() {
+        Ok(Ok(c)) => c,
         Ok(Err(e)) => return Err(ServerError::Gpu(e)),
         Err(_) => return Err(ServerError::Gpu("the render thread stopped".into())),
-    }
+    };
     let (shutdown_tx, shutdown_rx) = tokio::sync::oneshot::channel::<()>();
     let app = router(shared.clone());
     let net = std::thread::Builder::new()
@@ -309,7 +312,11 @@ pub fn start(config: ServerConfig) -> Result<RunningServer, ServerError> {
                 .build()
                 .map_err(|e| e.to_string())?;
             rt.block_on(async move {
-                let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| e.to_string())?;
+                // No Nagle: a frame status, a camera input or an ack is a
+                // small write that must not wait 40 ms for a delayed ACK.
+                let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| e.to_string())?.tap_io(|tcp| {
+                    let _ = tcp.set_nodelay(true);
+                });
                 axum::serve(listener, app)
                     .with_graceful_shutdown(async move {
                         let _ = shutdown_rx.await;
@@ -319,7 +326,15 @@ pub fn start(config: ServerConfig) -> Result<RunningServer, ServerError> {
             })
         })
         .map_err(|e| ServerError::Runtime(e.to_string()))?;
-    Ok(RunningServer { addr, token, shared, shutdown: Some(shutdown_tx), net: Some(net), render: Some(render) })
+    Ok(RunningServer {
+        addr,
+        token,
+        capabilities,
+        shared,
+        shutdown: Some(shutdown_tx),
+        net: Some(net),
+        render: Some(render),
+    })
 }
 
 fn router(shared: Arc<Shared>) -> Router {

@@ -125,7 +125,7 @@ pub enum SessionError {
     #[error("more than {RATE_PER_S} messages per second: slow down")]
     RateLimited,
     /// An `ack` of a frame that is not out.
-    #[error("ack of frame {0}, which is not waiting for one")]
+    #[error("ack of frame {0}, which was never sent")]
     UnknownAck(u64),
 }
 
@@ -263,7 +263,11 @@ impl Session {
     }
 
     fn ack(&mut self, frame: u64, now: Instant) -> Result<(), SessionError> {
-        let i = self.in_flight.iter().position(|s| s.frame == frame).ok_or(SessionError::UnknownAck(frame))?;
+        if frame == 0 || frame >= self.next_frame {
+            return Err(SessionError::UnknownAck(frame));
+        }
+        // A frame already acknowledged (by its own ack or a later one's).
+        let Some(i) = self.in_flight.iter().position(|s| s.frame == frame) else { return Ok(()) };
         // Acks of earlier frames are implied by this one.
         let sent = self.in_flight[i];
         self.in_flight.drain(..=i);
@@ -415,7 +419,10 @@ mod tests {
         s.apply(msg(r#"{"type":"ack","frame":2}"#), t0 + Duration::from_millis(100)).unwrap();
         assert_eq!(s.in_flight(), 0);
         assert!(s.may_send());
-        assert!(s.apply(msg(r#"{"type":"ack","frame":1}"#), t0).is_err(), "already acknowledged");
+        // A late ack of an acknowledged frame changes nothing.
+        s.apply(msg(r#"{"type":"ack","frame":1}"#), t0).unwrap();
+        assert_eq!(s.in_flight(), 0);
+        assert_eq!(s.apply(msg(r#"{"type":"ack","frame":3}"#), t0).unwrap_err().code(), "unknown-ack");
     }
 
     #[test]

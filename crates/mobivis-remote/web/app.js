@@ -80,9 +80,12 @@
       stats.connected = false;
       setStatus(`disconnected (${e.code}${e.reason ? ': ' + e.reason : ''}) — reload to reconnect`, true);
     };
+    // Messages are handled in order: an image decodes before the next
+    // message is looked at (statuses and their images stay paired, acks go
+    // out in frame order).
+    let chain = Promise.resolve();
     ws.onmessage = (e) => {
-      if (typeof e.data === 'string') onText(JSON.parse(e.data));
-      else onBinary(e.data);
+      chain = chain.then(() => (typeof e.data === 'string' ? onText(JSON.parse(e.data)) : onBinary(e.data)));
     };
   }
 

@@ -60,21 +60,38 @@ impl FrameStats {
     }
 }
 
+/// Pixels [`count_samples`] traces exactly; larger images are estimated
+/// from an even grid of about this many rays.
+pub const EXACT_SAMPLE_COUNT_PIXELS: u64 = 256 * 256;
+
 /// Samples the rays of `settings` take through a box of `extent` before any
-/// early termination (computed on the CPU from the same ray setup).
+/// early termination (computed on the CPU from the same ray setup): exact
+/// up to [`EXACT_SAMPLE_COUNT_PIXELS`] pixels, above that scaled up from an
+/// even grid of rays (every `k`-th pixel per side) — the count is a
+/// statistic, and tracing a 1280×720 frame's rays on the CPU cost a server
+/// more per frame than the GPU's render did.
 pub fn count_samples(extent: glam::Vec3, s: &RaycastSettings) -> u64 {
-    let mut total = 0u64;
-    for py in 0..s.height {
-        for px in 0..s.width {
-            let (o, d) = s.camera.ray(px as f32, py as f32, s.width, s.height);
+    let pixels = s.width as u64 * s.height as u64;
+    let k = ((pixels as f64 / EXACT_SAMPLE_COUNT_PIXELS as f64).sqrt().ceil() as u32).max(1);
+    let (mut total, mut rays) = (0u64, 0u64);
+    for py in (0..s.height).step_by(k as usize) {
+        for px in (0..s.width).step_by(k as usize) {
+            // The centre of the k × k block the ray stands for.
+            let (fx, fy) = if k == 1 {
+                (px as f32, py as f32)
+            } else {
+                ((px + k / 2).min(s.width - 1) as f32, (py + k / 2).min(s.height - 1) as f32)
+            };
+            let (o, d) = s.camera.ray(fx, fy, s.width, s.height);
             let (tn, tf) = intersect_box(o, d, extent * 0.5);
             let t0 = tn.max(0.0);
             if tf > t0 {
                 total += sample_count(t0, tf, s.step) as u64;
             }
+            rays += 1;
         }
     }
-    total
+    if k == 1 { total } else { (total as f64 * pixels as f64 / rays.max(1) as f64).round() as u64 }
 }
 
 /// Renders one volume frame into `target` and waits for it; returns its cost.

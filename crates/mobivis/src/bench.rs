@@ -290,16 +290,29 @@ pub(crate) fn write_json(
     name: &str,
     runs: Vec<serde_json::Value>,
 ) -> Result<()> {
-    if let Some(path) = &a.json {
-        let doc = json!({
-            "bench": "volume",
-            "adapter": {"name": caps.adapter, "backend": caps.backend, "tier": caps.tier.to_string()},
-            "input": name,
-            "runs": runs,
-        });
-        mobivis_io::atomic_write(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
-        println!("wrote {}", path.display());
+    match &a.json {
+        Some(path) => write_bench_json(path, "volume", caps, name, runs),
+        None => Ok(()),
     }
+}
+
+/// Writes the bench JSON every `mobivis bench` shares (DESIGN.md): the
+/// bench, the adapter, the input and the runs.
+pub(crate) fn write_bench_json(
+    path: &std::path::Path,
+    bench: &str,
+    caps: &mobivis_gpu::Capabilities,
+    input: &str,
+    runs: Vec<serde_json::Value>,
+) -> Result<()> {
+    let doc = json!({
+        "bench": bench,
+        "adapter": {"name": caps.adapter, "backend": caps.backend, "tier": caps.tier.to_string()},
+        "input": input,
+        "runs": runs,
+    });
+    mobivis_io::atomic_write(path, serde_json::to_string_pretty(&doc)?.as_bytes())?;
+    println!("wrote {}", path.display());
     Ok(())
 }
 

@@ -101,6 +101,9 @@ enum BenchWhat {
     Scene(Box<scene::BenchSceneArgs>),
     /// Every AO algorithm naive, optimized and progressive: frame time, speed-up and error against ray-traced AO.
     Ao(Box<ao::BenchAoArgs>),
+    /// The render server on loopback: render + encode ms and KB per frame while dragging and when still,
+    /// input-to-frame latency, and how many sessions each keep ≥ 10 fps.
+    Remote(Box<serve::BenchRemoteArgs>),
 }
 
 fn main() -> ExitCode {
@@ -120,6 +123,7 @@ fn main() -> ExitCode {
         Command::Bench { what: BenchWhat::Env(a) } => env::run_bench(&a),
         Command::Bench { what: BenchWhat::Scene(a) } => scene::run_bench(&a),
         Command::Bench { what: BenchWhat::Ao(a) } => ao::run_bench(&a),
+        Command::Bench { what: BenchWhat::Remote(a) } => serve::run_bench(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

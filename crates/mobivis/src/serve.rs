@@ -95,3 +95,188 @@ pub(crate) fn run(a: &ServeArgs) -> Result<()> {
     server.wait()?;
     Ok(())
 }
+
+/// Options of `mobivis bench remote`.
+#[derive(Debug, Clone, clap::Args)]
+pub(crate) struct BenchRemoteArgs {
+    /// Data folder (default: $MOBIVIS_DATA; without one, a 128³ Shepp–Logan phantom).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) data: Option<PathBuf>,
+    /// The dataset to stream (default: cranium_ct where the folder has it, else its first volume).
+    #[arg(long, value_name = "NAME")]
+    pub(crate) dataset: Option<String>,
+    /// Frame size WxH.
+    #[arg(long, default_value = "1280x720", value_name = "WxH")]
+    pub(crate) size: String,
+    /// Seconds of the one-session drag.
+    #[arg(long, default_value_t = 5.0, value_name = "S")]
+    pub(crate) drag_s: f64,
+    /// Seconds each session count is probed for the ≥ 10 fps limit.
+    #[arg(long, default_value_t = 3.0, value_name = "S")]
+    pub(crate) probe_s: f64,
+    /// The most sessions probed.
+    #[arg(long, default_value_t = 16, value_name = "N")]
+    pub(crate) max_sessions: usize,
+    /// Write the results as JSON.
+    #[arg(long, value_name = "OUT.json")]
+    pub(crate) json: Option<PathBuf>,
+}
+
+/// Runs `mobivis bench remote`: a server on loopback, clients over WebSocket.
+pub(crate) fn run_bench(a: &BenchRemoteArgs) -> Result<()> {
+    let (width, height) = crate::view::parse_size(&a.size)?;
+    if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) {
+        return Err(bad(format!("--size {}: frames are 16 to 4096 pixels a side", a.size)));
+    }
+    for (flag, v) in [("--drag-s", a.drag_s), ("--probe-s", a.probe_s)] {
+        if !(v.is_finite() && (0.5..=600.0).contains(&v)) {
+            return Err(bad(format!("{flag} {v}: use 0.5 to 600 seconds")));
+        }
+    }
+    if !(1..=256).contains(&a.max_sessions) {
+        return Err(bad(format!("--max-sessions {}: use 1 to 256", a.max_sessions)));
+    }
+    let folder = a.data.clone().or_else(|| std::env::var_os("MOBIVIS_DATA").map(PathBuf::from));
+    let (data, phantom) = match folder {
+        Some(d) => (d, None),
+        None => {
+            let dir = std::env::temp_dir().join(format!("mobivis-bench-remote-{}", std::process::id()));
+            std::fs::create_dir_all(&dir)?;
+            write_nrrd(&dir.join("phantom.nrrd"), &mobivis_data::synthetic::shepp_logan(128))?;
+            (dir.clone(), Some(dir))
+        }
+    };
+    let catalog = mobivis_remote::catalog::Catalog::scan(&data).map_err(|e| bad(format!("{}: {e}", data.display())))?;
+    let dataset = match &a.dataset {
+        Some(n) => Some(n.clone()),
+        None if catalog.get("cranium_ct").is_ok() => Some("cranium_ct".into()),
+        None => None,
+    };
+    let config = ServerConfig {
+        data: data.clone(),
+        bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+        max_sessions: a.max_sessions + 1,
+        default_dataset: dataset,
+        ..Default::default()
+    };
+    let server = mobivis_remote::server::start(config).map_err(|e| match e {
+        ServerError::Dataset(_) => bad(e.to_string()),
+        e => anyhow::Error::new(e),
+    })?;
+    let name = a.dataset.clone().or_else(|| catalog.get("cranium_ct").ok().map(|d| d.name.clone()));
+    let name = name.or_else(|| catalog.default_volume().map(|d| d.name.clone())).unwrap_or_default();
+    let caps = server.capabilities.clone();
+    println!("{} ({}, tier {}), {name} at {width}×{height} on {}", caps.adapter, caps.backend, caps.tier, server.addr);
+    let c = mobivis_remote::bench::BenchConfig {
+        width,
+        height,
+        drag_s: a.drag_s,
+        probe_s: a.probe_s,
+        max_sessions: a.max_sessions,
+    };
+    let r = mobivis_remote::bench::run(&server, &c).map_err(|e| anyhow::anyhow!("bench remote: {e}"));
+    server.shutdown();
+    if let Some(dir) = phantom {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+    let r = r?;
+    report(&r, &caps, &name, width, height, a)
+}
+
+fn report(
+    r: &mobivis_remote::bench::BenchResult,
+    caps: &mobivis_gpu::Capabilities,
+    name: &str,
+    width: u32,
+    height: u32,
+    a: &BenchRemoteArgs,
+) -> Result<()> {
+    use mobivis_remote::bench::percentile as p;
+    let kb = |v: &[usize]| v.iter().sum::<usize>() as f64 / v.len().max(1) as f64 / 1024.0;
+    let mpx = |v: &[u64]| v.iter().sum::<u64>() as f64 / v.len().max(1) as f64 / 1e6;
+    let (i, s) = (&r.interactive, &r.still);
+    let fps = i.ms.len() as f64 / i.seconds.max(1e-9);
+    println!(
+        "\n{:<22} {:>9} {:>9} {:>9} {:>11} {:>11} {:>8} {:>8}",
+        "run", "ms p50", "ms p95", "KB/frame", "lat p50 ms", "lat p95 ms", "frames", "Mpx/fr"
+    );
+    for (label, ph) in [("mobivis/interactive", i), ("mobivis/still", s)] {
+        println!(
+            "{label:<22} {:>9.2} {:>9.2} {:>9.1} {:>11.1} {:>11.1} {:>8} {:>8.3}",
+            p(&ph.ms, 0.5),
+            p(&ph.ms, 0.95),
+            kb(&ph.bytes),
+            p(&ph.latency_ms, 0.5),
+            p(&ph.latency_ms, 0.95),
+            ph.ms.len(),
+            mpx(&ph.pixels)
+        );
+    }
+    println!(
+        "one session: {fps:.1} interactive frames per second while dragging; converged {:.0} ms after the release; \
+         server-measured latency p50 {:.1} ms, p95 {:.1} ms",
+        r.converge_ms,
+        p(&i.server_latency_ms, 0.5),
+        p(&i.server_latency_ms, 0.95)
+    );
+    let probes: Vec<String> = r.probes.iter().map(|(n, f)| format!("{n}: {f:.1} fps")).collect();
+    println!(
+        "sessions at ≥ 10 fps each: {} (slowest session per count — {})",
+        r.max_sessions_at_10fps,
+        probes.join(", ")
+    );
+    println!(
+        "ms: server render + read-back + JPEG encode per frame; latency: client-measured, input sent → frame received"
+    );
+    let runs = vec![
+        serde_json::json!({
+            "name": "mobivis/interactive",
+            "ms_p50": p(&i.ms, 0.5),
+            "ms_p95": p(&i.ms, 0.95),
+            "kb_per_frame": kb(&i.bytes),
+            "latency_ms_p50": p(&i.latency_ms, 0.5),
+            "latency_ms_p95": p(&i.latency_ms, 0.95),
+            "server_latency_ms_p50": p(&i.server_latency_ms, 0.5),
+            "server_latency_ms_p95": p(&i.server_latency_ms, 0.95),
+            "max_sessions_at_10fps": r.max_sessions_at_10fps,
+            "fps": fps,
+            "frames": i.ms.len(),
+            "mpx_per_frame": mpx(&i.pixels),
+            "sessions_probed": r.probes.iter().map(|(n, f)| serde_json::json!({"sessions": n, "min_fps": f})).collect::<Vec<_>>(),
+            "width": width,
+            "height": height,
+        }),
+        serde_json::json!({
+            "name": "mobivis/still",
+            "ms_p50": p(&s.ms, 0.5),
+            "ms_p95": p(&s.ms, 0.95),
+            "kb_per_frame": kb(&s.bytes),
+            "latency_ms_p50": p(&s.latency_ms, 0.5),
+            "latency_ms_p95": p(&s.latency_ms, 0.95),
+            "converge_ms": r.converge_ms,
+            "frames": s.ms.len(),
+            "width": width,
+            "height": height,
+        }),
+    ];
+    match &a.json {
+        Some(path) => crate::bench::write_bench_json(path, "remote", caps, name, runs),
+        None => Ok(()),
+    }
+}
+
+/// Writes `vol` as a float NRRD (the phantom of a bench without data).
+fn write_nrrd(path: &std::path::Path, vol: &mobivis_data::Volume) -> Result<()> {
+    let [x, y, z] = vol.dims();
+    let s = vol.spacing();
+    let mut bytes = format!(
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: {x} {y} {z}\nspacings: {} {} {}\nencoding: raw\nendian: little\n\n",
+        s.x, s.y, s.z
+    )
+    .into_bytes();
+    for i in 0..vol.data().len() {
+        bytes.extend_from_slice(&vol.data().get(i).to_le_bytes());
+    }
+    mobivis_io::atomic_write(path, &bytes)?;
+    Ok(())
+}

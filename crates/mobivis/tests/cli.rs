@@ -116,6 +116,34 @@ fn bad_options_exit_2() {
     }
 }
 
+#[test]
+fn serve_refuses_bad_options_before_listening() {
+    let dir = scratch("serve");
+    let d = dir.to_str().unwrap();
+    let file = dir.join("f.txt");
+    std::fs::write(&file, "x").unwrap();
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["serve", "--data", d, "--bind", "localhost"],
+        vec!["serve", "--data", d, "--bind", "127.0.0.1:99999"],
+        vec!["serve", "--data", d, "--token", "short"],
+        vec!["serve", "--data", d, "--token", "has spaces in it, sixteen+"],
+        vec!["serve", "--data", d, "--max-sessions", "0"],
+        vec!["serve", "--data", d, "--idle-timeout", "0"],
+        vec!["serve", "--data", "/nonexistent/folder"],
+        vec!["serve", "--data", file.to_str().unwrap()],
+        vec!["serve", "--data", d, "--dataset", "../etc"],
+        vec!["serve", "--data", d, "--dataset", "missing"],
+        vec!["bench", "remote", "--data", d, "--size", "8x8"],
+        vec!["bench", "remote", "--data", d, "--drag-s", "0"],
+    ];
+    for args in cases {
+        let res = mobivis(&args);
+        let e = stderr(&res);
+        assert_eq!(res.status.code(), Some(2), "{args:?}: {e}");
+        assert_eq!(e.trim().lines().count(), 1, "{args:?}: one line: {e}");
+    }
+}
+
 fn read_png(p: &Path) -> image::RgbaImage {
     image::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).to_rgba8()
 }
