@@ -101,6 +101,16 @@ try {
   await page
     .waitForFunction(() => window.mobivis.slices >= 1, null, { timeout: 30000 })
     .catch(() => fail('the MPR view got no slice'));
+
+  // Cut the 3D view at the MPR slice (a clip plane through the middle).
+  frames = await page.evaluate(() => window.mobivis.frames);
+  await page.locator('#cut').scrollIntoViewIfNeeded();
+  await page.locator('#cut').check();
+  await settle(frames, 'after cutting at the slice');
+  const cut = await pixels();
+  const d3 = changed(edited, cut);
+  console.log(`cut at the slice: ${(d3 * 100).toFixed(1)} % of the samples changed`);
+  if (d3 < 0.02) fail(`cutting at the slice did not change the frame (${(d3 * 100).toFixed(2)} % changed)`);
   const status = await page.locator('#status').innerText();
   console.log(`status line: ${status}`);
   if (!/fps/.test(status) || !/KB\/frame/.test(status) || !/latency/.test(status)) fail(`status line: '${status}'`);

@@ -222,6 +222,13 @@ pub enum ServerMessage {
     Dataset {
         /// The catalog name.
         name: String,
+        /// `volume` (the fields below describe it) or `mesh` (they are
+        /// empty; `triangles` counts its triangles).
+        #[serde(default = "volume_kind")]
+        kind: String,
+        /// A mesh's triangles.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        triangles: Option<u64>,
         /// Voxels along x, y, z (as loaded; the GPU may hold fewer).
         dims: [u32; 3],
         /// Voxel spacing, mm.
@@ -269,6 +276,10 @@ pub enum ServerMessage {
         /// What was wrong, for people.
         message: String,
     },
+}
+
+fn volume_kind() -> String {
+    "volume".into()
 }
 
 fn jpeg_format() -> String {

@@ -13,10 +13,14 @@ use std::time::Instant;
 use glam::Vec3;
 use mobivis_data::bricks::BrickGrid;
 use mobivis_data::gpu_volume::{TexelFormat, VolumeRequest};
+use mobivis_data::mesh::Aabb;
 use mobivis_data::quality::{FramePlan, QualityController};
 use mobivis_data::raycast::{Clip, ClipPlane};
 use mobivis_data::{Camera, Lighting, RaycastSettings, RenderMode, TransferFunction, Volume};
 use mobivis_gpu::{Gpu, GpuError};
+use mobivis_render::scene::{
+    DirectionalLight, PathPipelines, SceneEnvironment, SceneFrame, SceneRenderer, SceneView, ShadingPath,
+};
 use mobivis_render::volume::{FrameInputs, ProgressiveRenderer, brick_grid};
 use mobivis_render::{VolumeRaycaster, VolumeTexture};
 
@@ -40,8 +44,8 @@ pub enum RenderError {
         why: String,
     },
     /// The dataset is listed but cannot be shown by this server.
-    #[error("dataset '{0}' is a {1}: this server streams volumes only so far")]
-    NotAVolume(String, &'static str),
+    #[error("dataset '{0}' is a {1}: this server streams volumes and meshes")]
+    NotShown(String, &'static str),
     /// The view asks for something the data or the GPU cannot do.
     #[error("{0}")]
     View(String),
@@ -55,7 +59,7 @@ impl RenderError {
     pub fn code(&self) -> &'static str {
         match self {
             RenderError::Load { .. } => "dataset-load",
-            RenderError::NotAVolume(..) => "not-supported",
+            RenderError::NotShown(..) => "not-supported",
             RenderError::View(_) => "out-of-range",
             RenderError::Gpu(_) => "gpu",
         }
@@ -111,8 +115,8 @@ impl LoadedVolume {
                 };
                 (volume, texture)
             }
-            Kind::Mesh => return Err(RenderError::NotAVolume(d.name.clone(), "mesh")),
-            Kind::Environment => return Err(RenderError::NotAVolume(d.name.clone(), "baked environment")),
+            Kind::Mesh => return Err(RenderError::View(format!("dataset '{}' is a mesh, not a volume", d.name))),
+            Kind::Environment => return Err(RenderError::NotShown(d.name.clone(), "baked environment")),
         };
         let grid = brick_grid(&volume, texture.dims);
         let histogram = volume.histogram(HISTOGRAM_BINS);
@@ -134,6 +138,83 @@ impl LoadedVolume {
     pub fn settings(&self, view: &View) -> Result<RaycastSettings, RenderError> {
         settings(&self.volume, self.texture.extent, self.texture.spacing, self.default_iso, view)
     }
+}
+
+/// A mesh (or glTF scene) on the GPU, shared by the sessions that show it:
+/// physically based deferred shading (the 128-bit G-buffer, forward where
+/// the tier cannot hold it) lit by the procedural sky and a sun.
+pub struct LoadedMesh {
+    /// The catalog name.
+    pub name: String,
+    /// The uploaded scene.
+    pub renderer: SceneRenderer,
+    /// Its bounds (the orbit's centre and fit).
+    pub bounds: Aabb,
+}
+
+impl std::fmt::Debug for LoadedMesh {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LoadedMesh").field("name", &self.name).field("triangles", &self.renderer.triangles).finish()
+    }
+}
+
+impl LoadedMesh {
+    /// Reads `d` (at most `max_bytes`) and uploads it.
+    pub fn load(gpu: &Gpu, d: &Dataset, env: &SceneEnvironment, max_bytes: u64) -> Result<Self, RenderError> {
+        let err = |why: String| RenderError::Load { name: d.name.clone(), why };
+        let opts = mobivis_io::MeshOptions { max_bytes, ..Default::default() };
+        let z_up = mobivis_io::MeshFormat::detect(&d.path) == Some(mobivis_io::MeshFormat::Bezier);
+        let mut scene = mobivis_io::read_mesh(&d.path, &opts).map_err(|e| err(e.to_string()))?;
+        if scene.triangle_count() == 0 {
+            return Err(err("the model has no triangles".into()));
+        }
+        if z_up {
+            // Bézier patch files are z-up: +Z becomes +Y.
+            let r = glam::Mat4::from_rotation_x(-std::f32::consts::FRAC_PI_2);
+            for m in &mut scene.meshes {
+                m.transform(r).map_err(|e| err(e.to_string()))?;
+            }
+        }
+        let renderer = SceneRenderer::new(gpu, &scene, Some(env))?;
+        Ok(LoadedMesh { name: d.name.clone(), renderer, bounds: scene.bounds() })
+    }
+
+    /// The camera of `view`: the orbit around the bounds' centre (azimuth
+    /// about +Y from +Z), panned like a volume's.
+    pub fn scene_view(&self, view: &View) -> SceneView {
+        let o = view.orbit;
+        let mut v = SceneView::orbit(&self.bounds, o.azimuth_deg, o.elevation_deg, o.distance * 1.1);
+        if view.pan != [0.0, 0.0] {
+            let (w, h) = view.size;
+            let fwd = (v.target - v.eye).normalize_or(Vec3::NEG_Z);
+            let right = fwd.cross(v.up).normalize_or(Vec3::X);
+            let up = right.cross(fwd);
+            let vh = 2.0 * (v.target - v.eye).length() * (v.fov_y_deg.to_radians() * 0.5).tan();
+            let shift = -right * view.pan[0] * vh * (w as f32 / h as f32) + up * view.pan[1] * vh;
+            v.eye += shift;
+            v.target += shift;
+        }
+        v
+    }
+}
+
+/// The light of streamed meshes: the procedural sky baked small on the CPU
+/// (64² GGX cube with 5 mips, 64² DFG table) — what `mobivis render scene`
+/// uses without `--env`.
+pub fn sky_environment() -> SceneEnvironment {
+    use mobivis_bake::env as cpu;
+    let cube = cpu::build_mips(&cpu::equirect_to_cubemap(&mobivis_data::synthetic::sky(512), 64));
+    SceneEnvironment {
+        sh9: cpu::project_sh9(&cube),
+        ggx: cpu::ggx_prefilter(&cube, 64, 5, 128),
+        dfg: (64, cpu::dfg_lut(64, 128)),
+    }
+}
+
+/// The key light of streamed meshes: a warm sun from the upper right (as
+/// `mobivis render scene` lights them).
+pub fn sun() -> DirectionalLight {
+    DirectionalLight { direction: Vec3::new(0.5, 0.8, 0.3).normalize(), color: Vec3::new(2.0, 1.9, 1.7) }
 }
 
 /// The transfer function of `choice` for `vol`: `Auto` is `ct-bone` for a
@@ -239,11 +320,26 @@ pub struct Rendered {
     pub render_ms: f64,
 }
 
+/// A mesh a session shows: its pipelines (frame resources per size) and camera.
+struct MeshShown {
+    loaded: Arc<LoadedMesh>,
+    pipes: PathPipelines,
+    view: Option<SceneView>,
+    size: (u32, u32),
+}
+
+impl std::fmt::Debug for MeshShown {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MeshShown").field("mesh", &self.loaded.name).field("path", &self.pipes.path()).finish()
+    }
+}
+
 /// One session's rendering state.
 #[derive(Debug, Default)]
 pub struct SessionRender {
-    /// The dataset shown.
+    /// The volume shown, if a volume is shown.
     pub loaded: Option<Arc<LoadedVolume>>,
+    mesh: Option<MeshShown>,
     settings: Option<RaycastSettings>,
     inputs: Option<FrameInputs>,
     qc: Option<QualityController>,
@@ -280,8 +376,9 @@ impl SessionRender {
         }
         let qc = self.qc.get_or_insert_with(|| QualityController::new(w, h, view.target_ms as f64));
         qc.target_ms = view.target_ms as f64;
+        qc.passes = mobivis_data::quality::MAX_PASSES;
         if old.is_none_or(|o| o != &s) {
-            if old.is_some_and(|o| (o.width, o.height) != (w, h)) {
+            if old.is_none_or(|o| (o.width, o.height) != (w, h)) {
                 qc.resize(w, h);
             } else {
                 qc.changed();
@@ -291,7 +388,45 @@ impl SessionRender {
         self.interacting = view.interacting;
         self.settings = Some(s);
         self.loaded = Some(loaded);
+        self.mesh = None;
         Ok(())
+    }
+
+    /// Takes the view `view` of the mesh `loaded`: its camera, the
+    /// controller told of a change (one full-resolution frame when still:
+    /// rasterized frames need no refinement passes).
+    pub fn apply_mesh(&mut self, gpu: &Gpu, loaded: Arc<LoadedMesh>, view: &View) -> Result<(), RenderError> {
+        if self.mesh.as_ref().is_none_or(|m| !Arc::ptr_eq(&m.loaded, &loaded)) {
+            let r = &loaded.renderer;
+            let deferred = ShadingPath::Deferred {
+                layout: mobivis_data::gbuffer::GBufferLayout::Metallic128,
+                normals: mobivis_data::gbuffer::NormalEncoding::Oct,
+            };
+            let pipes = r.pipelines(gpu, deferred).or_else(|_| r.pipelines(gpu, ShadingPath::Forward))?;
+            self.mesh = Some(MeshShown { loaded, pipes, view: None, size: (0, 0) });
+            (self.loaded, self.settings, self.inputs, self.pr) = (None, None, None, None);
+        }
+        let Some(m) = self.mesh.as_mut() else { return Ok(()) };
+        let sv = m.loaded.scene_view(view);
+        let (w, h) = view.size;
+        let qc = self.qc.get_or_insert_with(|| QualityController::new(w, h, view.target_ms as f64));
+        qc.target_ms = view.target_ms as f64;
+        qc.passes = 1;
+        if m.size != (w, h) {
+            qc.resize(w, h);
+            self.change_pending = true;
+        } else if m.view != Some(sv) {
+            qc.changed();
+            self.change_pending = true;
+        }
+        (m.view, m.size) = (Some(sv), (w, h));
+        self.interacting = view.interacting;
+        Ok(())
+    }
+
+    /// The mesh shown, if a mesh is shown.
+    pub fn mesh(&self) -> Option<&Arc<LoadedMesh>> {
+        self.mesh.as_ref().map(|m| &m.loaded)
     }
 
     /// Whether a frame is due: a change not yet shown, or refinement of a
@@ -306,6 +441,23 @@ impl SessionRender {
     pub fn render(&mut self, gpu: &Gpu, caster: &VolumeRaycaster) -> Result<Option<Rendered>, RenderError> {
         if !self.has_work() {
             return Ok(None);
+        }
+        if let (Some(m), Some(qc)) = (&self.mesh, &mut self.qc) {
+            let Some(view) = m.view else { return Ok(None) };
+            let Some(plan) = qc.next_frame() else { return Ok(None) };
+            self.change_pending = false;
+            let t = Instant::now();
+            let lights = [sun()];
+            let frame = SceneFrame { view, lights: &lights, points: &[], tonemap: Default::default(), exposure: 1.0 };
+            let rgba = m.loaded.renderer.render(gpu, &m.pipes, &frame, plan.width, plan.height)?;
+            return Ok(Some(Rendered {
+                rgba,
+                width: plan.width,
+                height: plan.height,
+                plan,
+                converged: plan.converges(),
+                render_ms: t.elapsed().as_secs_f64() * 1e3,
+            }));
         }
         let (Some(loaded), Some(s), Some(inputs), Some(qc), Some(pr)) =
             (&self.loaded, &self.settings, &self.inputs, &mut self.qc, &mut self.pr)

@@ -39,10 +39,12 @@ use tokio::sync::mpsc;
 
 use crate::auth::Token;
 use crate::catalog::Catalog;
+use crate::catalog::Kind;
 use crate::metrics::Metrics;
-use crate::protocol::{DatasetInfo, MAX_MESSAGE_BYTES, PROTOCOL_VERSION, ProtocolError, ServerMessage, parse_client};
-use crate::render::{LoadedVolume, SessionRender, mpr_slice};
+use crate::protocol::{DatasetInfo, MAX_MESSAGE_BYTES, PROTOCOL_VERSION, ServerMessage};
+use crate::render::{LoadedMesh, LoadedVolume, RenderError, SessionRender, mpr_slice, sky_environment};
 use crate::session::{Session, SessionError, TfChoice, View};
+use mobivis_render::scene::SceneEnvironment;
 
 /// The browser client's page.
 const INDEX_HTML: &str = include_str!("../web/index.html");
@@ -197,6 +199,11 @@ impl RunningServer {
     /// The Prometheus text of its metrics now.
     pub fn metrics(&self) -> String {
         self.shared.metrics.render()
+    }
+
+    /// The data folder it serves.
+    pub fn data(&self) -> &std::path::Path {
+        &self.shared.config.data
     }
 
     /// Sessions connected now.
@@ -483,6 +490,7 @@ async fn run_session(socket: WebSocket, guard: SlotGuard, mut rx: mpsc::Unbounde
         }
     });
     let idle = sh.config.idle_timeout;
+    let mut quiet_until = Instant::now();
     loop {
         let next = match tokio::time::timeout(idle, stream.next()).await {
             Err(_) => {
@@ -491,30 +499,35 @@ async fn run_session(socket: WebSocket, guard: SlotGuard, mut rx: mpsc::Unbounde
             }
             Ok(n) => n,
         };
-        let text = match next {
+        let msg = match next {
             None | Some(Ok(Message::Close(_))) => break,
             Some(Err(_)) => {
                 // Over MAX_WS_MESSAGE or a broken frame: close, said why.
                 sh.send(id, Out::Close(1009, "message too large or malformed"));
                 break;
             }
-            Some(Ok(Message::Text(t))) => t,
-            Some(Ok(Message::Binary(_))) => {
-                let e = ProtocolError::Binary;
-                sh.send_error(id, e.code(), e.to_string());
-                continue;
-            }
+            Some(Ok(m @ (Message::Text(_) | Message::Binary(_)))) => m,
             Some(Ok(_)) => continue,
         };
-        let applied = parse_client(text.as_str()).map_err(SessionError::from).and_then(|m| {
-            match sh.lock().sessions.get_mut(&id) {
-                Some(slot) => slot.session.apply(m, Instant::now()),
-                None => Ok(()),
-            }
-        });
-        match applied {
+        let now = Instant::now();
+        let handled = match sh.lock().sessions.get_mut(&id) {
+            Some(slot) => match &msg {
+                Message::Text(t) => slot.session.receive(t.as_str(), now),
+                _ => Err(slot.session.receive_binary(now)),
+            },
+            None => Ok(()),
+        };
+        match handled {
             Ok(()) => sh.wake.notify_all(),
-            Err(e) => sh.send_error(id, e.code(), e.to_string()),
+            // One `rate-limited` a second: a flood must not make the server
+            // queue an answer to each message.
+            Err(SessionError::RateLimited) if now < quiet_until => sh.metrics.error("rate-limited"),
+            Err(e) => {
+                if e == SessionError::RateLimited {
+                    quiet_until = now + Duration::from_secs(1);
+                }
+                sh.send_error(id, e.code(), e.to_string());
+            }
         }
     }
     // Let the writer flush what is queued (a close frame, an error).
@@ -547,7 +560,7 @@ fn pick(st: &mut HubState, renders: &BTreeMap<u64, RenderSlot>, cursor: u64) -> 
     for id in ids {
         let slot = st.sessions.get_mut(&id)?;
         let r = renders.get(&id);
-        let loaded = r.is_some_and(|r| r.render.loaded.is_some());
+        let loaded = r.is_some_and(|r| r.render.loaded.is_some() || r.render.mesh().is_some());
         if loaded && let Some(req) = slot.session.slice.take() {
             return Some(Job::Slice(id, req));
         }
@@ -566,7 +579,7 @@ fn pick(st: &mut HubState, renders: &BTreeMap<u64, RenderSlot>, cursor: u64) -> 
 
 fn render_loop(sh: &Shared, gpu: &Gpu, caster: &VolumeRaycaster) {
     let mut renders: BTreeMap<u64, RenderSlot> = BTreeMap::new();
-    let mut cache: HashMap<String, Weak<LoadedVolume>> = HashMap::new();
+    let mut caches = Caches::default();
     let mut cursor = 0u64;
     loop {
         let job = {
@@ -582,12 +595,15 @@ fn render_loop(sh: &Shared, gpu: &Gpu, caster: &VolumeRaycaster) {
                 st = sh.wake.wait_timeout(st, Duration::from_millis(200)).unwrap_or_else(|e| e.into_inner()).0;
             }
         };
-        cache.retain(|_, w| w.strong_count() > 0);
+        caches.retain();
         match job {
             Job::Slice(id, req) => {
                 cursor = id;
-                if let Some(l) = renders.get(&id).and_then(|r| r.render.loaded.clone()) {
-                    send_slice(sh, id, &l, &req);
+                match renders.get(&id).and_then(|r| r.render.loaded.clone()) {
+                    Some(l) => send_slice(sh, id, &l, &req),
+                    None => {
+                        sh.send_error(id, "not-supported", "MPR slices need a volume; this dataset is a mesh".into())
+                    }
                 }
             }
             Job::Frame(id, view) => {
@@ -597,7 +613,7 @@ fn render_loop(sh: &Shared, gpu: &Gpu, caster: &VolumeRaycaster) {
                     if answers.is_some() {
                         slot.answers = answers;
                     }
-                    take_view(sh, gpu, caster, &mut cache, id, slot, &view);
+                    take_view(sh, gpu, caster, &mut caches, id, slot, &view);
                 }
                 frame(sh, gpu, caster, id, slot);
             }
@@ -605,84 +621,148 @@ fn render_loop(sh: &Shared, gpu: &Gpu, caster: &VolumeRaycaster) {
     }
 }
 
+/// The datasets the render thread holds (weakly: a dataset no session
+/// shows is dropped) and the light of meshes (made on first use).
+#[derive(Default)]
+struct Caches {
+    volumes: HashMap<String, Weak<LoadedVolume>>,
+    meshes: HashMap<String, Weak<LoadedMesh>>,
+    sky: Option<SceneEnvironment>,
+}
+
+impl Caches {
+    fn retain(&mut self) {
+        self.volumes.retain(|_, w| w.strong_count() > 0);
+        self.meshes.retain(|_, w| w.strong_count() > 0);
+    }
+}
+
+/// A dataset loaded for a session.
+#[derive(Clone)]
+enum Shown {
+    Volume(Arc<LoadedVolume>),
+    Mesh(Arc<LoadedMesh>),
+}
+
+impl Shown {
+    fn of(r: &SessionRender) -> Option<Shown> {
+        r.loaded.clone().map(Shown::Volume).or_else(|| r.mesh().cloned().map(Shown::Mesh))
+    }
+
+    fn name(&self) -> &str {
+        match self {
+            Shown::Volume(v) => &v.name,
+            Shown::Mesh(m) => &m.name,
+        }
+    }
+}
+
 /// Applies a new view: the dataset it names loaded (or shared from the
-/// cache), the settings rebuilt; errors go to the session.
+/// cache), the settings rebuilt; errors go to the session, which keeps
+/// showing what it showed.
 fn take_view(
     sh: &Shared,
     gpu: &Gpu,
     caster: &VolumeRaycaster,
-    cache: &mut HashMap<String, Weak<LoadedVolume>>,
+    caches: &mut Caches,
     id: u64,
     slot: &mut RenderSlot,
     view: &View,
 ) {
-    let name = match view.dataset.as_deref().or(sh.default_dataset()) {
-        Some(n) => n.to_string(),
-        None => {
-            sh.send_error(id, "no-dataset", "the data folder holds no volume to show".into());
-            return;
-        }
+    let Some(name) = view.dataset.as_deref().or(sh.default_dataset()).map(String::from) else {
+        sh.send_error(id, "no-dataset", "the data folder holds no volume to show".into());
+        return;
     };
-    let current = slot.render.loaded.clone().filter(|l| l.name == name);
-    let loaded = match current {
-        Some(l) => l,
-        None if slot.failed.as_deref() == Some(name.as_str()) => match slot.render.loaded.clone() {
-            Some(l) => l,
-            None => return,
-        },
-        None => match load(sh, gpu, cache, &name) {
+    let before = Shown::of(&slot.render);
+    let shown = match &before {
+        Some(b) if b.name() == name => Some(b.clone()),
+        // A dataset that failed is not retried until the view names another.
+        _ if slot.failed.as_deref() == Some(name.as_str()) => before.clone(),
+        _ => match load(sh, gpu, caches, &name) {
             Ok(l) => {
                 slot.failed = None;
-                l
+                Some(l)
             }
             Err((code, message)) => {
                 slot.failed = Some(name);
                 sh.send_error(id, code, message);
-                match slot.render.loaded.clone() {
-                    Some(l) => l,
-                    None => return,
-                }
+                before.clone()
             }
         },
     };
-    let new_data = slot.render.loaded.as_ref().is_none_or(|l| !Arc::ptr_eq(l, &loaded));
-    match slot.render.apply(gpu, caster, loaded.clone(), view) {
-        Ok(()) => {
-            if new_data {
-                send_dataset(sh, id, &loaded, view);
-            } else if slot.tf.as_ref() != Some(&view.tf) && !matches!(view.tf, TfChoice::Custom(_)) {
-                let tf = loaded.transfer_function(&view.tf).map(|t| t.to_json()).unwrap_or_default();
-                let tf = serde_json::from_str(&tf).unwrap_or(serde_json::Value::Null);
-                sh.send_json(id, &ServerMessage::Tf { tf });
-            }
-            slot.tf = Some(view.tf.clone());
-        }
-        Err(e) => sh.send_error(id, e.code(), e.to_string()),
+    let Some(shown) = shown else { return };
+    let new_data = before.as_ref().is_none_or(|b| b.name() != shown.name());
+    let applied = match &shown {
+        Shown::Volume(v) => slot.render.apply(gpu, caster, v.clone(), view),
+        Shown::Mesh(m) => slot.render.apply_mesh(gpu, m.clone(), view),
+    };
+    if let Err(e) = applied {
+        sh.send_error(id, e.code(), e.to_string());
+        return;
     }
+    match &shown {
+        _ if new_data => send_dataset(sh, id, &shown, view),
+        Shown::Volume(v) if slot.tf.as_ref() != Some(&view.tf) && !matches!(view.tf, TfChoice::Custom(_)) => {
+            let tf = v.transfer_function(&view.tf).map(|t| t.to_json()).unwrap_or_default();
+            let tf = serde_json::from_str(&tf).unwrap_or(serde_json::Value::Null);
+            sh.send_json(id, &ServerMessage::Tf { tf });
+        }
+        _ => {}
+    }
+    slot.tf = Some(view.tf.clone());
 }
 
-fn load(
-    sh: &Shared,
-    gpu: &Gpu,
-    cache: &mut HashMap<String, Weak<LoadedVolume>>,
-    name: &str,
-) -> Result<Arc<LoadedVolume>, (&'static str, String)> {
-    if let Some(l) = cache.get(name).and_then(Weak::upgrade) {
-        return Ok(l);
+fn load(sh: &Shared, gpu: &Gpu, caches: &mut Caches, name: &str) -> Result<Shown, (&'static str, String)> {
+    if let Some(l) = caches.volumes.get(name).and_then(Weak::upgrade) {
+        return Ok(Shown::Volume(l));
+    }
+    if let Some(l) = caches.meshes.get(name).and_then(Weak::upgrade) {
+        return Ok(Shown::Mesh(l));
     }
     let d = sh.catalog.get(name).map_err(|e| ("dataset", e.to_string()))?;
-    let l = Arc::new(LoadedVolume::load(gpu, d, sh.config.max_volume_bytes).map_err(|e| (e.code(), e.to_string()))?);
-    cache.insert(name.to_string(), Arc::downgrade(&l));
-    Ok(l)
+    let max = sh.config.max_volume_bytes;
+    let fail = |e: RenderError| (e.code(), e.to_string());
+    if d.kind == Kind::Mesh {
+        let sky = caches.sky.get_or_insert_with(sky_environment);
+        let l = Arc::new(LoadedMesh::load(gpu, d, sky, max).map_err(fail)?);
+        caches.meshes.insert(name.to_string(), Arc::downgrade(&l));
+        return Ok(Shown::Mesh(l));
+    }
+    let l = Arc::new(LoadedVolume::load(gpu, d, max).map_err(fail)?);
+    caches.volumes.insert(name.to_string(), Arc::downgrade(&l));
+    Ok(Shown::Volume(l))
 }
 
-fn send_dataset(sh: &Shared, id: u64, l: &LoadedVolume, view: &View) {
+fn send_dataset(sh: &Shared, id: u64, shown: &Shown, view: &View) {
+    let l = match shown {
+        Shown::Volume(l) => l,
+        Shown::Mesh(m) => {
+            let m = ServerMessage::Dataset {
+                name: m.name.clone(),
+                kind: "mesh".into(),
+                triangles: Some(m.renderer.triangles),
+                dims: [0; 3],
+                spacing: [0.0; 3],
+                range: [0.0; 2],
+                histogram: vec![],
+                tf: serde_json::Value::Null,
+                window: [0.0; 2],
+                iso: 0.0,
+                ct: false,
+                path: "mesh: physically based shading, the procedural sky and a sun".into(),
+            };
+            sh.send_json(id, &m);
+            return;
+        }
+    };
     let v = &l.volume;
     let (lo, hi) = v.range();
     let tf = l.transfer_function(&view.tf).map(|t| t.to_json()).unwrap_or_default();
     let window = l.window(view);
     let m = ServerMessage::Dataset {
         name: l.name.clone(),
+        kind: "volume".into(),
+        triangles: None,
         dims: v.dims(),
         spacing: v.spacing().to_array(),
         range: [lo, hi],

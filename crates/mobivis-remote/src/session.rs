@@ -32,6 +32,8 @@ pub const MAX_IN_FLIGHT: usize = 2;
 pub const RATE_BURST: f64 = 240.0;
 /// Messages per second a client may sustain.
 pub const RATE_PER_S: f64 = 120.0;
+/// The longest message parsed as an ack over the rate limit.
+pub const MAX_ACK_BYTES: usize = 64;
 /// JPEG quality of interactive frames on a fast link.
 pub const INTERACTIVE_QUALITY: u8 = 70;
 /// JPEG quality of still frames.
@@ -206,9 +208,42 @@ impl Session {
         }
     }
 
+    /// Handles one text message that arrived at `now`: rate-limited first
+    /// (every message counts, refused ones too), then parsed and applied.
+    ///
+    /// Acks pass even over the limit: a refused ack would leave its frame in
+    /// flight and stall the session's frames for good. (An ack is a few
+    /// dozen bytes; larger messages are never parsed over the limit.)
+    pub fn receive(&mut self, text: &str, now: Instant) -> Result<(), SessionError> {
+        if let Err(limited) = self.take_token(now) {
+            if text.len() <= MAX_ACK_BYTES
+                && let Ok(ClientMessage { input: Input::Ack { frame }, .. }) = crate::protocol::parse_client(text)
+            {
+                self.last_activity = now;
+                return self.ack(frame, now).map_err(|_| limited);
+            }
+            return Err(limited);
+        }
+        let m = crate::protocol::parse_client(text)?;
+        self.apply_admitted(m, now)
+    }
+
+    /// A binary message arrived at `now`: refused (clients send text), and
+    /// counted against the rate limit.
+    pub fn receive_binary(&mut self, now: Instant) -> SessionError {
+        match self.take_token(now) {
+            Err(e) => e,
+            Ok(()) => SessionError::Protocol(ProtocolError::Binary),
+        }
+    }
+
     /// Applies one message that arrived at `now` (rate-limited first).
     pub fn apply(&mut self, m: ClientMessage, now: Instant) -> Result<(), SessionError> {
         self.take_token(now)?;
+        self.apply_admitted(m, now)
+    }
+
+    fn apply_admitted(&mut self, m: ClientMessage, now: Instant) -> Result<(), SessionError> {
         self.last_activity = now;
         if let Input::Ack { frame } = m.input {
             return self.ack(frame, now);
@@ -229,7 +264,13 @@ impl Session {
                 v.planes = planes;
                 v.crop = crop;
             }
-            Input::Dataset { name } => v.dataset = Some(name),
+            Input::Dataset { name } => {
+                // Clip planes, window and iso are in the old dataset's units.
+                if v.dataset.as_deref() != Some(name.as_str()) {
+                    (v.planes, v.crop, v.window, v.iso) = (vec![], None, None, None);
+                }
+                v.dataset = Some(name);
+            }
             Input::Quality { width, height, target_ms, jpeg_quality } => {
                 v.size = (width, height);
                 v.target_ms = target_ms;
@@ -389,12 +430,15 @@ mod tests {
         s.apply(msg(r#"{"type":"window","lo":0,"hi":100}"#), t0).unwrap();
         s.apply(msg(r#"{"type":"clip","planes":[[1,2,3,0,0,1]]}"#), t0).unwrap();
         s.apply(msg(r#"{"type":"quality","width":640,"height":360,"target_ms":30,"jpeg_quality":50}"#), t0).unwrap();
-        s.apply(msg(r#"{"type":"dataset","name":"ct"}"#), t0).unwrap();
         let v = &s.view;
         assert_eq!(v.orbit, Orbit { azimuth_deg: 330.0, elevation_deg: 20.0, distance: 0.5 });
         assert_eq!((v.pan, v.mode, v.window), ([0.1, 0.2], RenderMode::Mip, Some((0.0, 100.0))));
         assert_eq!((v.planes.len(), v.size, v.target_ms, v.jpeg_cap), (1, (640, 360), 30.0, 50));
+        // Another dataset: the values in the old one's units are reset.
+        s.apply(msg(r#"{"type":"dataset","name":"ct"}"#), t0).unwrap();
+        let v = &s.view;
         assert_eq!(v.dataset.as_deref(), Some("ct"));
+        assert_eq!((v.planes.len(), v.window, v.mode), (0, None, RenderMode::Mip));
         assert!(s.dirty);
         // A refused message changes nothing.
         let before = s.view.clone();
@@ -468,7 +512,16 @@ mod tests {
         let ok = (0..1000).filter(|_| s.apply(m.clone(), t0).is_ok()).count();
         assert_eq!(ok, RATE_BURST as usize);
         assert_eq!(s.apply(m.clone(), t0).unwrap_err(), SessionError::RateLimited);
+        assert_eq!(s.receive("{", t0).unwrap_err(), SessionError::RateLimited, "garbage counts too");
+        // Acks still pass: flow control must not stall.
+        let t = s.plan(true, 100);
+        s.sent(&t, 1000, t0);
+        s.receive(&format!(r#"{{"type":"ack","frame":{}}}"#, t.frame), t0).unwrap();
+        assert_eq!(s.in_flight(), 0);
+        assert_eq!(s.receive(r#"{"type":"ack","frame":99}"#, t0).unwrap_err(), SessionError::RateLimited);
+        assert_eq!(s.receive_binary(t0), SessionError::RateLimited);
         assert!(s.apply(m.clone(), t0 + Duration::from_millis(100)).is_ok(), "refilled at {RATE_PER_S}/s");
+        assert_eq!(s.receive("{", t0 + Duration::from_millis(200)).unwrap_err().code(), "bad-json");
         assert!(!s.idle(t0 + Duration::from_secs(5), Duration::from_secs(60)));
         assert!(s.idle(t0 + Duration::from_secs(61), Duration::from_secs(60)));
     }

@@ -36,8 +36,13 @@ fn data_dir(tag: &str) -> PathBuf {
         bytes.extend_from_slice(&vol.data().get(i).to_le_bytes());
     }
     std::fs::write(dir.join("phantom.nrrd"), bytes).unwrap();
+    std::fs::write(dir.join("cube.obj"), CUBE_OBJ).unwrap();
     dir
 }
+
+/// A unit cube, 12 triangles, outward winding.
+const CUBE_OBJ: &str = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n\
+f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 8 7\nf 4 7 3\nf 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n";
 
 fn phantom() -> mobivis_data::Volume {
     mobivis_data::synthetic::shepp_logan(48)
@@ -233,9 +238,9 @@ async fn the_converged_frame_matches_the_cpu_reference() {
         mobivis_bake::raycast::render(&vol, &s).chunks(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
     let db = psnr(&got, &reference);
     println!("converged server frame vs CPU reference: {db:.1} dB");
-    // JPEG at q92 and the GPU's filtering leave ~40 dB; a wrong camera,
-    // transfer function or pass blend drops it below 25.
-    assert!(db > 30.0, "{db:.1} dB");
+    // 45.2 dB on every backend and tier (JPEG at q92, the GPU's
+    // filtering); a camera 10° off gives 31 dB.
+    assert!(db > 38.0, "{db:.1} dB");
     srv.shutdown();
 }
 
@@ -269,6 +274,28 @@ async fn bad_messages_get_an_error_and_the_session_survives() {
             assert!(v["message"].as_str().unwrap().contains("no paths"), "{v}");
         }
     }
+    // A flood of 1000 bad messages: the first ones (the burst of 240) get
+    // their error, then one `rate-limited`, then nothing is queued for them.
+    for _ in 0..1000 {
+        ws.send(Message::Text("{".into())).await.unwrap();
+    }
+    let (mut errors, mut limited) = (0, 0);
+    let quiet = Instant::now() + Duration::from_millis(1500);
+    while let Ok(e) = tokio::time::timeout(quiet.saturating_duration_since(Instant::now()), next(&mut ws)).await {
+        match e {
+            Event::Json(v) if v["code"] == "rate-limited" => limited += 1,
+            Event::Json(v) if v["code"] == "bad-json" => errors += 1,
+            Event::Image(s, _) => send(&mut ws, json!({"type": "ack", "frame": s["frame"]})).await,
+            Event::Closed(c) => panic!("closed by the flood ({c:?})"),
+            _ => {}
+        }
+    }
+    println!("flood of 1000: {errors} bad-json answers, {limited} rate-limited");
+    // The burst (240, shared with the messages before) and the refill at
+    // 120/s while the flood is sent are answered, the rest is not: one
+    // `rate-limited` a second.
+    assert!((100..800).contains(&errors) && (1..=10).contains(&limited), "{errors} errors, {limited} rate-limited");
+    tokio::time::sleep(Duration::from_millis(500)).await;
     // Still alive: a numbered input is answered by a frame.
     send(&mut ws, json!({"type": "camera", "azimuth": 10, "elevation": 5, "seq": 99})).await;
     until(&mut ws, |e| matches!(e, Event::Image(s, _) if s["input_seq"] == 99)).await;
@@ -284,7 +311,9 @@ async fn bad_messages_get_an_error_and_the_session_survives() {
     tokio::time::sleep(Duration::from_millis(200)).await;
     assert_eq!(srv.sessions(), 0, "the session is gone");
     let metrics = srv.metrics();
-    assert!(metrics.contains("mobivis_errors_total{code=\"bad-json\"} 1"), "{metrics}");
+    let bad_json = format!("mobivis_errors_total{{code=\"bad-json\"}} {}", errors + 1);
+    assert!(metrics.contains(&bad_json), "{bad_json}: {metrics}");
+    assert!(metrics.contains("mobivis_errors_total{code=\"rate-limited\"}"), "{metrics}");
     srv.shutdown();
 }
 
@@ -331,6 +360,61 @@ async fn an_mpr_slice_comes_back_as_a_grey_jpeg() {
     let want = mobivis_remote::render::mpr_slice(&vol, &req, vol.range());
     let want: Vec<u8> = want.rgba.chunks(4).map(|p| p[0]).collect();
     let db = psnr(got.as_raw(), &want);
+    assert!(db > 35.0, "{db:.1} dB");
+    srv.shutdown();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_mesh_streams_like_the_scene_renderer_draws_it() {
+    let Some(srv) = server("mesh", |_| {}) else { return };
+    let mut ws = connect(srv.addr).await;
+    send(&mut ws, json!({"type": "quality", "width": 96, "height": 72})).await;
+    send(&mut ws, json!({"type": "camera", "azimuth": 35, "elevation": 25, "seq": 1})).await;
+    send(&mut ws, json!({"type": "dataset", "name": "cube", "seq": 2})).await;
+    let e = until(&mut ws, |e| matches!(e, Event::Json(v) if v["type"] == "dataset" && v["name"] == "cube")).await;
+    let Event::Json(d) = e else { unreachable!() };
+    assert_eq!((d["kind"].as_str(), d["triangles"].as_u64()), (Some("mesh"), Some(12)), "{d}");
+    let mut answered = false;
+    let e = until(&mut ws, |e| match e {
+        Event::Image(s, _) if s["type"] == "frame" => {
+            answered |= s["input_seq"] == 2;
+            answered && s["converged"] == true && s["width"] == 96
+        }
+        _ => false,
+    })
+    .await;
+    let Event::Image(_, jpeg) = e else { unreachable!() };
+    let got = image::load_from_memory(&jpeg).unwrap().to_rgb8().into_raw();
+    // The same view drawn here by the library, on a GPU of our own.
+    let gpu = mobivis_gpu::test_gpu().unwrap();
+    let d = mobivis_remote::catalog::Dataset {
+        name: "cube".into(),
+        kind: mobivis_remote::catalog::Kind::Mesh,
+        path: srv.data().join("cube.obj"),
+    };
+    let env = mobivis_remote::render::sky_environment();
+    let mesh = mobivis_remote::render::LoadedMesh::load(&gpu, &d, &env, 1 << 30).unwrap();
+    let view = View {
+        size: (96, 72),
+        orbit: mobivis_data::Orbit { azimuth_deg: 35.0, elevation_deg: 25.0, distance: 1.0 },
+        ..View::default()
+    };
+    let mut sr = mobivis_remote::render::SessionRender::default();
+    sr.apply_mesh(&gpu, std::sync::Arc::new(mesh), &view).unwrap();
+    // Interactive first (reduced), then the full-resolution still frame.
+    let mut last = None;
+    while let Some(f) = sr.render(&gpu, &mobivis_render::VolumeRaycaster::new(&gpu).unwrap()).unwrap() {
+        let done = f.converged;
+        last = Some(f);
+        if done {
+            break;
+        }
+    }
+    let want: Vec<u8> = last.unwrap().rgba.chunks(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    let lit = want.iter().filter(|&&v| v > 40).count() as f64 / want.len() as f64;
+    assert!(lit > 0.05, "the cube fills part of the view ({lit})");
+    let db = psnr(&got, &want);
+    println!("streamed mesh frame vs the scene renderer: {db:.1} dB");
     assert!(db > 35.0, "{db:.1} dB");
     srv.shutdown();
 }

@@ -85,20 +85,34 @@
     // out in frame order).
     let chain = Promise.resolve();
     ws.onmessage = (e) => {
-      chain = chain.then(() => (typeof e.data === 'string' ? onText(JSON.parse(e.data)) : onBinary(e.data)));
+      chain = chain
+        .then(() => (typeof e.data === 'string' ? onText(JSON.parse(e.data)) : onBinary(e.data)))
+        .catch((err) => {
+          // One bad message must not stop the ones after it.
+          stats.errors.push({ code: 'client', message: String(err) });
+          setStatus(`client: ${err}`, true);
+        });
     };
   }
 
   function onText(m) {
     switch (m.type) {
       case 'hello':
-        fillSelect($('dataset'), m.datasets.filter((d) => d.kind !== 'mesh' && d.kind !== 'environment').map((d) => d.name), m.dataset);
+        fillSelect($('dataset'), m.datasets.filter((d) => d.kind !== 'environment').map((d) => d.name), m.dataset);
         fillSelect($('preset'), ['(dataset default)'].concat(m.presets), '(dataset default)');
         break;
       case 'dataset':
         dataset = m;
         tf = m.tf;
         $('dataset').value = m.name;
+        document.body.classList.toggle('mesh', m.kind === 'mesh');
+        $('cut').checked = false;
+        if (m.kind === 'mesh') {
+          mctx.clearRect(0, 0, mprCanvas.width, mprCanvas.height);
+          $('sliceno').textContent = '';
+          drawTf();
+          break;
+        }
         $('iso').value = String(Math.round(((m.iso - m.range[0]) / Math.max(1e-9, m.range[1] - m.range[0])) * 1000));
         drawTf();
         requestSlice();
@@ -275,13 +289,33 @@
 
   // ---- MPR slice view ----
   function requestSlice() {
-    if (!dataset) return;
+    if (!dataset || dataset.kind === 'mesh') return;
     const size = Math.min(1024, Math.max(64, Math.round(mprCanvas.getBoundingClientRect().width * Math.min(window.devicePixelRatio || 1, 2))));
     const w = dataset.ct ? [-160, 240] : dataset.window;
     queue('slice', () => ({ type: 'slice', axis: $('axis').value, position: $('slice').value / 1000, window: w, size }));
   }
-  $('axis').addEventListener('change', requestSlice);
-  $('slice').addEventListener('input', requestSlice);
+  // Clip the 3D view at the slice: the plane through it, keeping the side
+  // toward +axis (voxel coordinates, as the protocol takes them).
+  function sendCut() {
+    if (!dataset || dataset.kind === 'mesh') return;
+    if (!$('cut').checked) {
+      queue('clip', () => ({ type: 'clip', planes: [] }));
+      return;
+    }
+    const k = { x: 0, y: 1, z: 2 }[$('axis').value];
+    const p = dataset.dims.map((d) => d / 2);
+    p[k] = dataset.dims[k] * ($('slice').value / 1000);
+    const n = [0, 0, 0];
+    n[k] = 1;
+    queue('clip', () => ({ type: 'clip', planes: [[...p, ...n]] }));
+  }
+  const onSlice = () => {
+    requestSlice();
+    if ($('cut').checked) sendCut();
+  };
+  $('axis').addEventListener('change', onSlice);
+  $('slice').addEventListener('input', onSlice);
+  $('cut').addEventListener('change', sendCut);
 
   // ---- transfer-function editor ----
   // Opacity points are dragged (x: value, y: opacity); the colour picker sets
@@ -330,6 +364,12 @@
     const W = tfCanvas.width, H = tfCanvas.height;
     tctx.clearRect(0, 0, W, H);
     if (!dataset) return;
+    if (dataset.kind === 'mesh') {
+      tctx.fillStyle = '#aaa';
+      tctx.font = `${12 * dpr}px system-ui`;
+      tctx.fillText(`mesh, ${dataset.triangles} triangles: no transfer function or slices`, 8, 18 * dpr);
+      return;
+    }
     // Histogram, log scale.
     const hist = dataset.histogram;
     const maxLog = Math.log1p(Math.max(...hist));

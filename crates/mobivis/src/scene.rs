@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use glam::Vec3;
-use mobivis_data::Cubemap;
 use mobivis_data::gbuffer::{GBufferLayout, NormalEncoding};
 use mobivis_data::mesh::Scene;
 use mobivis_gpu::Gpu;
@@ -139,13 +138,7 @@ pub(crate) fn load_environment(dir: &Path) -> Result<SceneEnvironment> {
 
 /// The procedural sky baked small on the CPU (64² GGX cube with 5 mips, 64² DFG table).
 pub(crate) fn default_environment() -> SceneEnvironment {
-    use mobivis_bake::env as cpu;
-    let cube: Cubemap = cpu::build_mips(&cpu::equirect_to_cubemap(&crate::env::demo_sky(), 64));
-    SceneEnvironment {
-        sh9: cpu::project_sh9(&cube),
-        ggx: cpu::ggx_prefilter(&cube, 64, 5, 128),
-        dfg: (64, cpu::dfg_lut(64, 128)),
-    }
+    mobivis_remote::render::sky_environment()
 }
 
 pub(crate) fn parse_camera(s: &str) -> Result<(f32, f32, f32)> {
