@@ -1,4 +1,4 @@
-//! Writers: atomic file writes and PNG frames.
+//! Writers: atomic file writes, PNG frames and float NRRD volumes.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -47,6 +47,25 @@ pub fn write_png(path: &Path, width: u32, height: u32, rgba: &[u8]) -> Result<()
         .write_image(rgba, width, height, image::ExtendedColorType::Rgba8)
         .map_err(|e| IoError::Encode { path: path.to_path_buf(), detail: crate::error::one_line(&e.to_string()) })?;
     atomic_write(path, &png)
+}
+
+/// Writes `vol` as an attached NRRD of 32-bit floats (raw, little-endian,
+/// its spacing), with [`atomic_write`]: the fixture format of tests and of
+/// benches that generate their input.
+pub fn write_nrrd_f32(path: &Path, vol: &mobivis_data::Volume) -> Result<(), IoError> {
+    let [x, y, z] = vol.dims();
+    let s = vol.spacing();
+    let mut bytes = format!(
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: {x} {y} {z}\nspacings: {} {} {}\nencoding: raw\nendian: little\n\n",
+        s.x, s.y, s.z
+    )
+    .into_bytes();
+    let d = vol.data();
+    bytes.reserve(d.len() * 4);
+    for i in 0..d.len() {
+        bytes.extend_from_slice(&d.get(i).to_le_bytes());
+    }
+    atomic_write(path, &bytes)
 }
 
 #[cfg(test)]

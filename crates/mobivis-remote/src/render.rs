@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 use mobivis_data::bricks::BrickGrid;
-use mobivis_data::gpu_volume::{TexelFormat, VolumeRequest};
+use mobivis_data::gpu_volume::{SliceCodec, TexelFormat, VolumeCodec, VolumeRequest};
 use mobivis_data::mesh::Aabb;
 use mobivis_data::quality::{FramePlan, QualityController};
 use mobivis_data::raycast::{Clip, ClipPlane};
@@ -29,6 +29,11 @@ use crate::session::{SliceRequest, TfChoice, View};
 
 /// Bins of the histogram sent to the transfer-function editor.
 pub const HISTOGRAM_BINS: usize = 256;
+
+/// The block-format encoders of uploads (etcpak, astcenc).
+fn codecs(c: VolumeCodec) -> Option<Box<dyn SliceCodec>> {
+    Some(mobivis_bake::compress::slice_codec(c))
+}
 
 /// Why a frame or a dataset failed; the session gets it as an `error`
 /// message and goes on with what it had.
@@ -92,27 +97,18 @@ impl LoadedVolume {
             Kind::Volume | Kind::Dicom => {
                 let opts = mobivis_io::ReadOptions { max_bytes, raw: None };
                 let volume = mobivis_io::read_volume(&d.path, &opts).map_err(|e| err(e.to_string()))?;
-                let texture = VolumeTexture::upload_with(gpu, &volume, &VolumeRequest::default(), &|c| {
-                    Some(mobivis_bake::compress::slice_codec(c))
-                })?;
+                let texture = VolumeTexture::upload_with(gpu, &volume, &VolumeRequest::default(), &codecs)?;
                 (volume, texture)
             }
             Kind::BakedVolume => {
                 let (asset, _) = mobivis_io::read_mvol(&d.path).map_err(|e| err(e.to_string()))?;
                 let codec = match asset.plan.format {
-                    TexelFormat::Block(c) => Some(mobivis_bake::compress::slice_codec(c)),
+                    TexelFormat::Block(c) => codecs(c),
                     _ => None,
                 };
                 let volume = asset.decode(codec.as_deref()).map_err(err)?;
-                let texture = match VolumeTexture::from_asset(gpu, &asset) {
-                    Ok(t) => t,
-                    Err(GpuError::Unsupported(_)) => {
-                        VolumeTexture::upload_with(gpu, &volume, &VolumeRequest::default(), &|c| {
-                            Some(mobivis_bake::compress::slice_codec(c))
-                        })?
-                    }
-                    Err(e) => return Err(e.into()),
-                };
+                let texture =
+                    VolumeTexture::from_asset_or_replan(gpu, &asset, &volume, &VolumeRequest::default(), &codecs)?;
                 (volume, texture)
             }
             Kind::Mesh => return Err(RenderError::View(format!("dataset '{}' is a mesh, not a volume", d.name))),
@@ -163,17 +159,9 @@ impl LoadedMesh {
     pub fn load(gpu: &Gpu, d: &Dataset, env: &SceneEnvironment, max_bytes: u64) -> Result<Self, RenderError> {
         let err = |why: String| RenderError::Load { name: d.name.clone(), why };
         let opts = mobivis_io::MeshOptions { max_bytes, ..Default::default() };
-        let z_up = mobivis_io::MeshFormat::detect(&d.path) == Some(mobivis_io::MeshFormat::Bezier);
-        let mut scene = mobivis_io::read_mesh(&d.path, &opts).map_err(|e| err(e.to_string()))?;
+        let scene = mobivis_io::read_mesh_y_up(&d.path, &opts, None).map_err(|e| err(e.to_string()))?;
         if scene.triangle_count() == 0 {
             return Err(err("the model has no triangles".into()));
-        }
-        if z_up {
-            // Bézier patch files are z-up: +Z becomes +Y.
-            let r = glam::Mat4::from_rotation_x(-std::f32::consts::FRAC_PI_2);
-            for m in &mut scene.meshes {
-                m.transform(r).map_err(|e| err(e.to_string()))?;
-            }
         }
         let renderer = SceneRenderer::new(gpu, &scene, Some(env))?;
         Ok(LoadedMesh { name: d.name.clone(), renderer, bounds: scene.bounds() })

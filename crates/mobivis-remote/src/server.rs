@@ -703,9 +703,7 @@ fn take_view(
     match &shown {
         _ if new_data => send_dataset(sh, id, &shown, view),
         Shown::Volume(v) if slot.tf.as_ref() != Some(&view.tf) && !matches!(view.tf, TfChoice::Custom(_)) => {
-            let tf = v.transfer_function(&view.tf).map(|t| t.to_json()).unwrap_or_default();
-            let tf = serde_json::from_str(&tf).unwrap_or(serde_json::Value::Null);
-            sh.send_json(id, &ServerMessage::Tf { tf });
+            sh.send_json(id, &ServerMessage::Tf { tf: tf_value(v, &view.tf) });
         }
         _ => {}
     }
@@ -733,6 +731,11 @@ fn load(sh: &Shared, gpu: &Gpu, caches: &mut Caches, name: &str) -> Result<Shown
     Ok(Shown::Volume(l))
 }
 
+/// The transfer function of `choice` for `l` in the TF file format.
+fn tf_value(l: &LoadedVolume, choice: &TfChoice) -> serde_json::Value {
+    l.transfer_function(choice).ok().and_then(|t| serde_json::to_value(t).ok()).unwrap_or_default()
+}
+
 fn send_dataset(sh: &Shared, id: u64, shown: &Shown, view: &View) {
     let l = match shown {
         Shown::Volume(l) => l,
@@ -757,7 +760,6 @@ fn send_dataset(sh: &Shared, id: u64, shown: &Shown, view: &View) {
     };
     let v = &l.volume;
     let (lo, hi) = v.range();
-    let tf = l.transfer_function(&view.tf).map(|t| t.to_json()).unwrap_or_default();
     let window = l.window(view);
     let m = ServerMessage::Dataset {
         name: l.name.clone(),
@@ -767,7 +769,7 @@ fn send_dataset(sh: &Shared, id: u64, shown: &Shown, view: &View) {
         spacing: v.spacing().to_array(),
         range: [lo, hi],
         histogram: l.histogram.clone(),
-        tf: serde_json::from_str(&tf).unwrap_or(serde_json::Value::Null),
+        tf: tf_value(l, &view.tf),
         window: [window.0, window.1],
         iso: view.iso.unwrap_or(l.default_iso),
         ct: v.looks_like_ct(),

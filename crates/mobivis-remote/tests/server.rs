@@ -26,16 +26,7 @@ fn data_dir(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("mobivis-remote-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let vol = phantom();
-    let [x, y, z] = vol.dims();
-    let mut bytes = format!(
-        "NRRD0004\ntype: float\ndimension: 3\nsizes: {x} {y} {z}\nspacings: 1 1 1\nencoding: raw\nendian: little\n\n"
-    )
-    .into_bytes();
-    for i in 0..vol.data().len() {
-        bytes.extend_from_slice(&vol.data().get(i).to_le_bytes());
-    }
-    std::fs::write(dir.join("phantom.nrrd"), bytes).unwrap();
+    mobivis_io::write_nrrd_f32(&dir.join("phantom.nrrd"), &phantom()).unwrap();
     std::fs::write(dir.join("cube.obj"), CUBE_OBJ).unwrap();
     dir
 }

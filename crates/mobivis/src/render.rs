@@ -7,7 +7,7 @@ use mobivis_data::bricks::BrickGrid;
 use mobivis_data::gpu_volume::{Compress, SliceCodec, TexelFormat, VolumeAsset, VolumeCodec, VolumeRequest};
 use mobivis_data::raycast::ShadowGrid;
 use mobivis_data::{RaycastSettings, Volume};
-use mobivis_gpu::{Gpu, GpuError, OffscreenTarget};
+use mobivis_gpu::{Gpu, OffscreenTarget};
 use mobivis_io::{RawParams, ReadOptions};
 use mobivis_render::frame::FrameStats;
 use mobivis_render::volume::VolumePath;
@@ -298,20 +298,8 @@ impl GpuVolume {
     ) -> Result<Self> {
         let caster = VolumeRaycaster::new(gpu)?;
         let upload = |req: &VolumeRequest| -> Result<VolumeTexture> {
-            Ok(match asset.map(|a| VolumeTexture::from_asset(gpu, a)) {
-                Some(Ok(mut t)) => {
-                    t.choice = format!("baked: {}", t.choice);
-                    t
-                }
-                Some(Err(GpuError::Unsupported(why))) => {
-                    let mut t = VolumeTexture::upload_with(gpu, vol, req, &codecs)?;
-                    t.notes.insert(
-                        0,
-                        format!("the baked layout does not suit this adapter ({why}): re-planned from its voxels"),
-                    );
-                    t
-                }
-                Some(Err(e)) => return Err(e.into()),
+            Ok(match asset {
+                Some(a) => VolumeTexture::from_asset_or_replan(gpu, a, vol, req, &codecs)?,
                 None => VolumeTexture::upload_with(gpu, vol, req, &codecs)?,
             })
         };

@@ -106,21 +106,14 @@ pub(crate) fn load_model_file(model: &str, subdivisions: u32, up: &str) -> Resul
     }
     let opts = mobivis_io::MeshOptions { teapot_subdivisions: subdivisions, ..Default::default() };
     let z_up = match up {
-        "y" => false,
-        "z" => true,
-        "auto" => mobivis_io::MeshFormat::detect(Path::new(model)) == Some(mobivis_io::MeshFormat::Bezier),
+        "y" => Some(false),
+        "z" => Some(true),
+        "auto" => None,
         other => return Err(bad(format!("--up '{other}': use y, z or auto"))),
     };
-    let mut scene = mobivis_io::read_mesh(Path::new(model), &opts)?;
+    let scene = mobivis_io::read_mesh_y_up(Path::new(model), &opts, z_up)?;
     if scene.triangle_count() == 0 {
         return Err(bad(format!("{}: the model has no triangles", model)));
-    }
-    if z_up {
-        // (x, y, z) → (x, z, −y): a rotation about +X, so +Z becomes +Y.
-        let r = glam::Mat4::from_rotation_x(-std::f32::consts::FRAC_PI_2);
-        for m in &mut scene.meshes {
-            m.transform(r).map_err(|e| bad(format!("{}: {e}", model)))?;
-        }
     }
     Ok(scene)
 }

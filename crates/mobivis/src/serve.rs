@@ -142,7 +142,7 @@ pub(crate) fn run_bench(a: &BenchRemoteArgs) -> Result<()> {
         None => {
             let dir = std::env::temp_dir().join(format!("mobivis-bench-remote-{}", std::process::id()));
             std::fs::create_dir_all(&dir)?;
-            write_nrrd(&dir.join("phantom.nrrd"), &mobivis_data::synthetic::shepp_logan(128))?;
+            mobivis_io::write_nrrd_f32(&dir.join("phantom.nrrd"), &mobivis_data::synthetic::shepp_logan(128))?;
             (dir.clone(), Some(dir))
         }
     };
@@ -263,20 +263,4 @@ fn report(
         Some(path) => crate::bench::write_bench_json(path, "remote", caps, name, runs),
         None => Ok(()),
     }
-}
-
-/// Writes `vol` as a float NRRD (the phantom of a bench without data).
-fn write_nrrd(path: &std::path::Path, vol: &mobivis_data::Volume) -> Result<()> {
-    let [x, y, z] = vol.dims();
-    let s = vol.spacing();
-    let mut bytes = format!(
-        "NRRD0004\ntype: float\ndimension: 3\nsizes: {x} {y} {z}\nspacings: {} {} {}\nencoding: raw\nendian: little\n\n",
-        s.x, s.y, s.z
-    )
-    .into_bytes();
-    for i in 0..vol.data().len() {
-        bytes.extend_from_slice(&vol.data().get(i).to_le_bytes());
-    }
-    mobivis_io::atomic_write(path, &bytes)?;
-    Ok(())
 }

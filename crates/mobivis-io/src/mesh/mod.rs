@@ -143,6 +143,21 @@ pub fn read_mesh(path: &Path, opts: &MeshOptions) -> Result<Scene, IoError> {
     read_mesh_with_report(path, opts).map(|(s, _)| s)
 }
 
+/// [`read_mesh`] turned y-up, the frame mobivis renders meshes in: with
+/// `z_up`, +Z becomes +Y (a rotation about +X); `None` takes the format's
+/// convention — Bézier patch files are z-up, the others y-up.
+pub fn read_mesh_y_up(path: &Path, opts: &MeshOptions, z_up: Option<bool>) -> Result<Scene, IoError> {
+    let z_up = z_up.unwrap_or_else(|| MeshFormat::detect(path) == Some(MeshFormat::Bezier));
+    let mut scene = read_mesh(path, opts)?;
+    if z_up {
+        let r = glam::Mat4::from_rotation_x(-std::f32::consts::FRAC_PI_2);
+        for m in &mut scene.meshes {
+            m.transform(r).map_err(|e| IoError::invalid_argument(path, e.to_string()))?;
+        }
+    }
+    Ok(scene)
+}
+
 /// [`read_mesh`], also returning what the reader found and fixed.
 pub fn read_mesh_with_report(path: &Path, opts: &MeshOptions) -> Result<(Scene, MeshReport), IoError> {
     if path.is_dir() {

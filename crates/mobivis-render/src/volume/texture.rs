@@ -156,6 +156,34 @@ impl VolumeTexture {
         Self::from_asset(gpu, &asset)
     }
 
+    /// Uploads the baked `asset` where this adapter samples its layout
+    /// (its choice then reads `baked: …`), else plans `vol` — the asset's
+    /// voxels — for `req` afresh, with a note saying why; `codecs` as for
+    /// [`Self::upload_with`].
+    pub fn from_asset_or_replan(
+        gpu: &Gpu,
+        asset: &VolumeAsset,
+        vol: &Volume,
+        req: &VolumeRequest,
+        codecs: &dyn Fn(VolumeCodec) -> Option<Box<dyn SliceCodec>>,
+    ) -> Result<Self, GpuError> {
+        match Self::from_asset(gpu, asset) {
+            Ok(mut t) => {
+                t.choice = format!("baked: {}", t.choice);
+                Ok(t)
+            }
+            Err(GpuError::Unsupported(why)) => {
+                let mut t = Self::upload_with(gpu, vol, req, codecs)?;
+                t.notes.insert(
+                    0,
+                    format!("the baked layout does not suit this adapter ({why}): re-planned from its voxels"),
+                );
+                Ok(t)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
     /// Uploads a built or baked asset.
     pub fn from_asset(gpu: &Gpu, asset: &VolumeAsset) -> Result<Self, GpuError> {
         let plan = &asset.plan;
