@@ -29,7 +29,9 @@
 //! take validated data types and do not fail.
 
 pub mod ao;
+pub mod ao_bake;
 pub mod bvh;
+pub mod capture;
 pub mod compress;
 pub mod env;
 pub mod gbuffer;

@@ -136,47 +136,12 @@ pub fn bake_lightmaps(scene: &Scene, env: &Cubemap, suns: &[BakeSun], opts: &Lig
         .meshes
         .iter()
         .map(|m| {
-            let uv1 = m.uv1.as_ref()?;
-            // Which triangle and barycentrics cover each texel centre (last one wins).
-            let n = (size * size) as usize;
-            let mut cover: Vec<Option<(usize, Vec3)>> = vec![None; n];
-            for (ti, t) in m.indices.chunks_exact(3).enumerate() {
-                let uv = [0, 1, 2].map(|k| uv1[t[k] as usize] * size as f32);
-                let (lo, hi) = (uv[0].min(uv[1]).min(uv[2]), uv[0].max(uv[1]).max(uv[2]));
-                let area = cross2(uv[1] - uv[0], uv[2] - uv[0]);
-                if area.abs() < 1e-12 {
-                    continue;
-                }
-                let (x0, x1) =
-                    ((lo.x - 0.5).ceil().max(0.0) as u32, ((hi.x - 0.5).floor() as i64).min(size as i64 - 1));
-                let (y0, y1) =
-                    ((lo.y - 0.5).ceil().max(0.0) as u32, ((hi.y - 0.5).floor() as i64).min(size as i64 - 1));
-                for y in y0 as i64..=y1 {
-                    for x in x0 as i64..=x1 {
-                        let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                        let w0 = cross2(uv[1] - c, uv[2] - c) / area;
-                        let w1 = cross2(uv[2] - c, uv[0] - c) / area;
-                        let w2 = 1.0 - w0 - w1;
-                        if w0 >= -1e-6 && w1 >= -1e-6 && w2 >= -1e-6 {
-                            cover[(y as u32 * size + x as u32) as usize] = Some((ti, Vec3::new(w0, w1, w2)));
-                        }
-                    }
-                }
-            }
-            let texels: Vec<Option<[f32; 3]>> = cover
+            let surface = uv1_surface(m, size)?;
+            let texels: Vec<Option<[f32; 3]>> = surface
                 .par_iter()
                 .enumerate()
                 .map(|(i, c)| {
-                    let (ti, w) = (*c)?;
-                    let t = &m.indices[3 * ti..3 * ti + 3];
-                    let p = w.x * m.positions[t[0] as usize]
-                        + w.y * m.positions[t[1] as usize]
-                        + w.z * m.positions[t[2] as usize];
-                    let nrm = (w.x * m.normals[t[0] as usize]
-                        + w.y * m.normals[t[1] as usize]
-                        + w.z * m.normals[t[2] as usize])
-                        .normalize_or_zero();
-                    let nrm = if nrm == Vec3::ZERO { Vec3::Y } else { nrm };
+                    let (p, nrm) = (*c)?;
                     // A fixed per-texel rotation (golden-ratio sequence) decorrelates neighbours.
                     let rot = (i as f32 * 0.618_034).fract() * std::f32::consts::TAU;
                     Some(tracer.irradiance(p, nrm, rot))
@@ -187,6 +152,52 @@ pub fn bake_lightmaps(scene: &Scene, env: &Cubemap, suns: &[BakeSun], opts: &Lig
         .collect()
 }
 
+/// The surface point and unit normal behind each texel centre of a
+/// `size × size` map on the mesh's UV1 (`None` for texels no triangle
+/// covers; the last triangle wins), or `None` without UV1.
+pub fn uv1_surface(m: &mobivis_data::Mesh, size: u32) -> Option<Vec<Option<(Vec3, Vec3)>>> {
+    let uv1 = m.uv1.as_ref()?;
+    let n = (size * size) as usize;
+    let mut cover: Vec<Option<(usize, Vec3)>> = vec![None; n];
+    for (ti, t) in m.indices.chunks_exact(3).enumerate() {
+        let uv = [0, 1, 2].map(|k| uv1[t[k] as usize] * size as f32);
+        let (lo, hi) = (uv[0].min(uv[1]).min(uv[2]), uv[0].max(uv[1]).max(uv[2]));
+        let area = cross2(uv[1] - uv[0], uv[2] - uv[0]);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let (x0, x1) = ((lo.x - 0.5).ceil().max(0.0) as u32, ((hi.x - 0.5).floor() as i64).min(size as i64 - 1));
+        let (y0, y1) = ((lo.y - 0.5).ceil().max(0.0) as u32, ((hi.y - 0.5).floor() as i64).min(size as i64 - 1));
+        for y in y0 as i64..=y1 {
+            for x in x0 as i64..=x1 {
+                let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                let w0 = cross2(uv[1] - c, uv[2] - c) / area;
+                let w1 = cross2(uv[2] - c, uv[0] - c) / area;
+                let w2 = 1.0 - w0 - w1;
+                if w0 >= -1e-6 && w1 >= -1e-6 && w2 >= -1e-6 {
+                    cover[(y as u32 * size + x as u32) as usize] = Some((ti, Vec3::new(w0, w1, w2)));
+                }
+            }
+        }
+    }
+    Some(
+        cover
+            .iter()
+            .map(|c| {
+                let (ti, w) = (*c)?;
+                let t = &m.indices[3 * ti..3 * ti + 3];
+                let p = w.x * m.positions[t[0] as usize]
+                    + w.y * m.positions[t[1] as usize]
+                    + w.z * m.positions[t[2] as usize];
+                let nrm =
+                    (w.x * m.normals[t[0] as usize] + w.y * m.normals[t[1] as usize] + w.z * m.normals[t[2] as usize])
+                        .normalize_or_zero();
+                Some((p, if nrm == Vec3::ZERO { Vec3::Y } else { nrm }))
+            })
+            .collect(),
+    )
+}
+
 fn cross2(a: Vec2, b: Vec2) -> f32 {
     a.x * b.y - a.y * b.x
 }
@@ -194,7 +205,7 @@ fn cross2(a: Vec2, b: Vec2) -> f32 {
 /// Fills uncovered texels with the mean of their covered 8-neighbours, a
 /// ring at a time (up to 8 rings), then whatever is left with the mean of
 /// all covered texels.
-fn dilate(mut t: Vec<Option<[f32; 3]>>, size: u32) -> Vec<[f32; 3]> {
+pub fn dilate(mut t: Vec<Option<[f32; 3]>>, size: u32) -> Vec<[f32; 3]> {
     let s = size as i64;
     for _ in 0..8 {
         let prev = t.clone();

@@ -16,6 +16,7 @@
 pub mod ao;
 pub mod bricks;
 pub mod camera;
+pub mod capture;
 pub mod env;
 pub mod gbuffer;
 pub mod gpu_volume;

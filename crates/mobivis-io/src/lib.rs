@@ -104,6 +104,7 @@
 //! `tobj`, the image decoders and the `gltf` JSON parser run under
 //! `catch_unwind`, like the DICOM and EXR decoders.
 
+mod capture;
 mod dicom;
 mod dicom_rle;
 mod dicom_walk;
@@ -130,6 +131,10 @@ mod xml;
 use std::path::Path;
 use std::str::FromStr;
 
+pub use capture::{
+    CaptureManifest, LdrImage, MAX_FRAMES, ManifestFrame, encode_png_rgb, read_capture_manifest,
+    write_capture_manifest, write_exr_rgb,
+};
 pub use env_image::{EnvFormat, EnvReadReport, F16_MAX, read_env_image, read_env_image_with_report};
 pub use environment::{EnvLayout, EnvSource, read_environment, read_environment_with_report};
 pub use error::IoError;

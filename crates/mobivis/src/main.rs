@@ -2,8 +2,10 @@
 //! work lives in the libraries.
 
 mod ao;
+mod bake_ao;
 mod bake_volume;
 mod bench;
+mod capture;
 mod demo;
 mod drag;
 mod env;
@@ -50,6 +52,9 @@ enum Command {
         #[command(subcommand)]
         what: RenderWhat,
     },
+    /// HDR environment capture with a phone: `capture MANIFEST -o ENV.exr` merges frames (LDR → HDR, exposure
+    /// and alignment correction); `capture synth ENV -o DIR` renders virtual frames from a panorama.
+    Capture(Box<capture::CaptureArgs>),
     /// Render the built-in datasets in every mode and print what it took.
     Demo {
         /// Output folder.
@@ -75,6 +80,8 @@ enum BakeWhat {
     /// A GPU-ready volume (NAME.mvol: KTX2 texels + manifest.json) for a target device: layout, bits, block
     /// compression and resolution chosen under its memory budget.
     Volume(Box<bake_volume::BakeVolumeArgs>),
+    /// Ray-traced ambient occlusion of a model per vertex or on UV1, and on the ground plane it stands on.
+    Ao(Box<bake_ao::BakeAoArgs>),
 }
 
 #[derive(Debug, Subcommand)]
@@ -112,11 +119,13 @@ fn main() -> ExitCode {
         Command::Info { json } => info::run(json),
         Command::Bake { what: BakeWhat::Env(a) } => env::run_bake(&a),
         Command::Bake { what: BakeWhat::Volume(a) } => bake_volume::run(&a),
+        Command::Bake { what: BakeWhat::Ao(a) } => bake_ao::run(&a),
         Command::Render { what: RenderWhat::Volume(a) } => render::run(&a),
         Command::Render { what: RenderWhat::Env(a) } => env::run_render(&a),
         Command::Render { what: RenderWhat::Scene(a) } => scene::run_render(&a),
         Command::Render { what: RenderWhat::Ao(a) } => ao::run_render(&a),
         Command::Render { what: RenderWhat::Mpr(a) } => mpr::run(&a),
+        Command::Capture(a) => capture::run(&a),
         Command::Demo { out, size } => demo::run(&out, &size),
         Command::Serve(a) => serve::run(&a),
         Command::Bench { what: BenchWhat::Volume(a) } => bench::run(&a),

@@ -29,6 +29,7 @@ mod sh;
 mod tests;
 
 pub use brute::{lambert_irradiance, lambert_irradiance_with, phong_lobes, phong_lobes_with, phong_source_size};
+pub(crate) use convert::equirect_sample;
 pub use convert::{
     build_mips, cubemap_mean, cubemap_to_equirect, equirect_mean, equirect_supersample, equirect_to_cubemap,
     equirect_to_cubemap_with,

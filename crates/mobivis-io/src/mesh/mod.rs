@@ -18,6 +18,8 @@ mod off;
 mod ply;
 mod texture;
 
+pub(crate) use texture::decode as decode_texture;
+
 use std::io::Read;
 use std::path::{Component, Path, PathBuf};
 

@@ -1,0 +1,905 @@
+//! HDR environment capture from a turning phone (after Kán,
+//! Unterguggenberger & Kaufmann 2015): 8-bit frames with orientations →
+//! one spherical HDR map.
+//!
+//! [`capture_environment`] runs, frame by frame in capture order:
+//!
+//! 1. **render what is accumulated** in the frame's reported camera: each
+//!    pixel's world ray looked up in the already registered frames (the
+//!    one that sees it farthest from its border), bilinear, linearized with
+//!    the camera response and divided by that frame's exposure — at the
+//!    frames' own resolution, because the output map is too coarse for
+//!    pixel-accurate features;
+//! 2. **exposure** (when the manifest has none): the median ratio of the
+//!    frame's linear luminance to the view's over pixels well exposed in
+//!    both (LDR → HDR); the first frame defines exposure 1;
+//! 3. **alignment** (`align`): FAST-9 + BRIEF features of the frame and
+//!    of the view (rendered with the estimated exposure and the response),
+//!    matched and fitted with RANSAC on a rotation ([`align`]); the view and
+//!    the exposure are then redone at the refined orientation.
+//!
+//! Registered frames agree with each other but share the first frame's
+//! orientation error; the IMU's errors are zero-mean, so the mean of
+//! `q_reported · q_refined⁻¹` over the aligned frames is the gauge
+//! rotation, applied to them all. Then every frame is **merged** into the
+//! equirectangular map (`2 × 2` or more taps per map pixel) with a per
+//! channel weight that trusts mid-tones (zero within `clip` codes of black
+//! and white, [`code_weight`]) and feathers frame borders; directions seen
+//! only clipped keep the largest clipped value (a lower bound); directions
+//! never seen are **filled** by push-pull from coarser levels and left out
+//! of the **coverage** mask.
+//!
+//! With [`ResponseMode::Recover`] the response is solved à la
+//! Debevec–Malik ([`response`]) from points seen by several frames: with
+//! the manifest's exposures when every frame has one, else with exposures
+//! estimated under an sRGB first guess (then the frames are registered
+//! again under the recovered curve).
+
+pub mod align;
+pub mod response;
+pub mod synth;
+
+use glam::{Quat, Vec3};
+use mobivis_data::HdrImage;
+use mobivis_data::capture::{FrameCamera, Pinhole, Response, code_weight, luminance};
+use mobivis_data::env::{equirect_direction, equirect_uv};
+use rayon::prelude::*;
+
+use imageproc::image::GrayImage;
+
+pub use align::{AlignOptions, Alignment};
+
+/// A small deterministic random generator (SplitMix64).
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    /// A generator from `seed`.
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[0, 1)`.
+    pub fn unit(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// Uniform in `[lo, hi)`.
+    pub fn uniform(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.unit()
+    }
+
+    /// Uniform integer in `0..n` (`n > 0`).
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n.max(1) as u64) as usize
+    }
+
+    /// Standard normal (Box–Muller).
+    pub fn normal(&mut self) -> f32 {
+        let u1 = self.unit().max(1e-7);
+        let u2 = self.unit();
+        (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
+    }
+}
+
+/// One 8-bit frame with its reported camera.
+#[derive(Debug, Clone)]
+pub struct CaptureFrame {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// `width × height` codes, rows top to bottom.
+    pub rgb: Vec<[u8; 3]>,
+    /// Reported orientation and intrinsics.
+    pub camera: FrameCamera,
+    /// Reported relative exposure, if any.
+    pub exposure: Option<f32>,
+}
+
+/// How the camera response is known.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ResponseMode {
+    /// A known curve (sRGB by default).
+    Known(Response),
+    /// Solve for it (Debevec–Malik).
+    Recover,
+}
+
+/// Options of [`capture_environment`].
+#[derive(Debug, Clone)]
+pub struct CaptureOptions {
+    /// Output map width (2:1 equirect).
+    pub width: u32,
+    /// Output map height.
+    pub height: u32,
+    /// The response.
+    pub response: ResponseMode,
+    /// Refine orientations by feature matching.
+    pub align: bool,
+    /// Matcher parameters.
+    pub align_options: AlignOptions,
+    /// Codes within this distance of 0 or 255 get zero merge weight.
+    pub clip: f32,
+}
+
+impl Default for CaptureOptions {
+    fn default() -> Self {
+        CaptureOptions {
+            width: 1024,
+            height: 512,
+            response: ResponseMode::Known(Response::Srgb),
+            align: true,
+            align_options: AlignOptions::default(),
+            clip: 4.0,
+        }
+    }
+}
+
+/// What happened to one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameReport {
+    /// Refined (or reported) camera-to-world orientation.
+    pub orientation: Quat,
+    /// Relative exposure used (estimated, or the manifest's).
+    pub exposure: f32,
+    /// Whether the exposure was estimated from the overlap.
+    pub exposure_estimated: bool,
+    /// RMS inlier distance of the alignment, pixels (`None`: not aligned).
+    pub residual_px: Option<f32>,
+    /// Angle between the reported and the final orientation, degrees.
+    pub correction_deg: f32,
+    /// Descriptor matches and RANSAC inliers (0 when not aligned).
+    pub matches: usize,
+    /// RANSAC inliers.
+    pub inliers: usize,
+}
+
+/// The captured environment.
+#[derive(Debug, Clone)]
+pub struct CaptureResult {
+    /// The equirectangular HDR map (relative radiance: frame 0 at exposure 1
+    /// unless the manifest gives exposures), unseen directions filled.
+    pub map: HdrImage,
+    /// Per map pixel: 1 where some frame saw the direction, 0 where filled.
+    pub coverage: Vec<u8>,
+    /// Solid-angle fraction of the sphere seen.
+    pub coverage_fraction: f32,
+    /// Per frame, in manifest order.
+    pub frames: Vec<FrameReport>,
+    /// The response used (the recovered table under `Recover`).
+    pub response: Response,
+}
+
+/// A registered frame: codes, final camera and exposure.
+struct Registered<'a> {
+    frame: &'a CaptureFrame,
+    camera: FrameCamera,
+    exposure: f32,
+    axis: Vec3,
+    cos_reach: f32,
+}
+
+/// Half the diagonal field of view of a frame, radians.
+fn half_diagonal(p: &Pinhole, w: u32, h: u32) -> f32 {
+    let x = (w as f32 * 0.5) / p.fx;
+    let y = (h as f32 * 0.5) / p.fy;
+    (x * x + y * y).sqrt().atan()
+}
+
+impl<'a> Registered<'a> {
+    fn new(frame: &'a CaptureFrame, camera: FrameCamera, exposure: f32) -> Self {
+        let reach = half_diagonal(&camera.pinhole, frame.width, frame.height);
+        Registered { frame, camera, exposure, axis: camera.orientation * Vec3::NEG_Z, cos_reach: reach.cos() }
+    }
+
+    /// Pixel position and its distance to the nearest border (pixels), or
+    /// `None` outside the frame.
+    fn locate(&self, d: Vec3) -> Option<(f32, f32, f32)> {
+        if d.dot(self.axis) < self.cos_reach - 1e-3 {
+            return None;
+        }
+        let p = self.camera.project_world(d)?;
+        let (w, h) = (self.frame.width as f32, self.frame.height as f32);
+        if p.x < 0.0 || p.y < 0.0 || p.x > w - 1.0 || p.y > h - 1.0 {
+            return None;
+        }
+        let border = p.x.min(p.y).min(w - 1.0 - p.x).min(h - 1.0 - p.y);
+        Some((p.x, p.y, border))
+    }
+
+    /// Bilinear linear RGB (÷ exposure) at a pixel position, and per
+    /// channel the largest code of the four taps (a tap at white makes the
+    /// interpolated value a lower bound only).
+    fn sample(&self, x: f32, y: f32, table: &[f32; 256]) -> ([f32; 3], [f32; 3]) {
+        let w = self.frame.width as usize;
+        let (x0, y0) = (x.floor() as usize, y.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(self.frame.height as usize - 1));
+        let (ax, ay) = (x - x0 as f32, y - y0 as f32);
+        let px = &self.frame.rgb;
+        let taps = [
+            (x0, y0, (1.0 - ax) * (1.0 - ay)),
+            (x1, y0, ax * (1.0 - ay)),
+            (x0, y1, (1.0 - ax) * ay),
+            (x1, y1, ax * ay),
+        ];
+        let mut lin = [0f32; 3];
+        let mut code = [0f32; 3];
+        for (tx, ty, wt) in taps {
+            let c = px[ty * w + tx];
+            for k in 0..3 {
+                lin[k] += wt * table[c[k] as usize];
+                code[k] = code[k].max(c[k] as f32);
+            }
+        }
+        (lin.map(|v| v / self.exposure), code)
+    }
+}
+
+/// The radiance already accumulated, seen from `camera` (`w × h`): per
+/// pixel the registered frame that sees the ray best — the largest
+/// [`code_weight`] of its brightest channel times a feather of the
+/// distance to its border —; `None` where no frame sees it unclipped.
+fn render_registered(
+    regs: &[Registered<'_>],
+    camera: &FrameCamera,
+    w: u32,
+    h: u32,
+    table: &[f32; 256],
+    clip: f32,
+) -> Vec<Option<[f32; 3]>> {
+    let reach = half_diagonal(&camera.pinhole, w, h);
+    let axis = camera.orientation * Vec3::NEG_Z;
+    let near: Vec<&Registered<'_>> = regs
+        .iter()
+        .filter(|r| axis.dot(r.axis) > (reach + r.cos_reach.acos()).min(std::f32::consts::PI).cos())
+        .collect();
+    let feather = (w.min(h) as f32 * 0.08).max(1.0);
+    (0..w * h)
+        .into_par_iter()
+        .map(|p| {
+            let d = camera.world_ray((p % w) as f32, (p / w) as f32);
+            let mut best: Option<(f32, [f32; 3])> = None;
+            for r in &near {
+                let Some((x, y, b)) = r.locate(d) else { continue };
+                let (lin, code) = r.sample(x, y, table);
+                let hi = code[0].max(code[1]).max(code[2]);
+                if hi >= 255.0 - clip {
+                    continue;
+                }
+                let score = (code_weight(hi, clip) + 1e-3) * (b / feather).min(1.0);
+                if best.is_none_or(|(s, _)| score > s) {
+                    best = Some((score, lin));
+                }
+            }
+            best.map(|(_, lin)| lin)
+        })
+        .collect()
+}
+
+/// The exposure of a frame from its overlap with the rendered view: the
+/// median ratio of the frame's linear luminance to the view's. A first
+/// estimate uses the pixels the frame shows well exposed; then the pixels
+/// are chosen by what the view *predicts* (luminance 0.05…0.8 of white at
+/// that exposure), twice, so that sensor noise near black and clipping near
+/// white do not bias the selection. `None` with fewer than 64 pixels.
+fn estimate_exposure(frame: &CaptureFrame, view: &[Option<[f32; 3]>], table: &[f32; 256], clip: f32) -> Option<f32> {
+    let hi = 255.0 - clip - 8.0;
+    let pairs: Vec<(f32, f32, bool)> = frame
+        .rgb
+        .iter()
+        .zip(view)
+        .filter_map(|(c, v)| {
+            let v = (*v)?;
+            let lv = luminance(v);
+            let lf = luminance([table[c[0] as usize], table[c[1] as usize], table[c[2] as usize]]);
+            (lv > 0.0).then_some((lf, lv, (c[0].max(c[1]).max(c[2]) as f32) < hi))
+        })
+        .collect();
+    let median = |mut r: Vec<f32>, min: usize| -> Option<f32> {
+        if r.len() < min.max(1) {
+            return None;
+        }
+        let mid = r.len() / 2;
+        let (_, m, _) = r.select_nth_unstable_by(mid, f32::total_cmp);
+        Some(*m)
+    };
+    let floor = table[(clip as usize + 16).min(255)];
+    let mut e = median(pairs.iter().filter(|p| p.2 && p.0 >= floor).map(|p| p.0 / p.1).collect(), 64)?;
+    let by_prediction = |e: f32, lo: f32, hi: f32| -> Vec<f32> {
+        pairs.iter().filter(|p| p.2 && (lo..=hi).contains(&(p.1 * e))).map(|p| p.0 / p.1).collect()
+    };
+    for _ in 0..3 {
+        // Mid-tones when there are enough of them, else a wider range (a
+        // dark bracket shows little but its lights).
+        let next = median(by_prediction(e, 0.05, 0.8), 32).or_else(|| median(by_prediction(e, 0.01, 0.9), 16));
+        match next {
+            Some(n) => e = n,
+            None => break,
+        }
+    }
+    Some(e)
+}
+
+/// Grey codes (Rec. 601 luma) of an 8-bit frame.
+fn grey_of_codes(frame: &CaptureFrame) -> GrayImage {
+    let px = frame.rgb.iter().map(|c| ((299 * c[0] as u32 + 587 * c[1] as u32 + 114 * c[2] as u32 + 500) / 1000) as u8);
+    GrayImage::from_raw(frame.width, frame.height, px.collect()).expect("sizes agree")
+}
+
+/// Grey codes of a rendered view at `exposure` through `response`, and
+/// where it is usable.
+fn grey_of_view(
+    view: &[Option<[f32; 3]>],
+    w: u32,
+    h: u32,
+    exposure: f32,
+    response: &Response,
+) -> (GrayImage, Vec<bool>) {
+    let enc = |v: f32| (response.encode(v * exposure) * 255.0).round().clamp(0.0, 255.0) as u32;
+    let px: Vec<u8> = view
+        .iter()
+        .map(|v| match v {
+            Some(c) => ((299 * enc(c[0]) + 587 * enc(c[1]) + 114 * enc(c[2]) + 500) / 1000) as u8,
+            None => 0,
+        })
+        .collect();
+    (GrayImage::from_raw(w, h, px).expect("sizes agree"), view.iter().map(Option::is_some).collect())
+}
+
+/// The registration state of one frame.
+#[derive(Clone, Copy)]
+struct State {
+    orientation: Quat,
+    exposure: f32,
+    /// Usable as a reference (frame 0, aligned or inheriting a burst).
+    anchored: bool,
+    alignment: Option<Alignment>,
+}
+
+/// What every registration step reads.
+#[derive(Clone, Copy)]
+struct Ctx<'a> {
+    response: &'a Response,
+    table: &'a [f32; 256],
+    opts: &'a CaptureOptions,
+}
+
+/// Aligns frame `j` (from `start`) against the anchored frames other than
+/// itself and re-estimates its exposure: `(orientation, exposure,
+/// alignment)`; the alignment is `None` when matching failed (the
+/// orientation is then `start`).
+fn align_one(
+    j: usize,
+    start: Quat,
+    frames: &[CaptureFrame],
+    states: &[State],
+    ctx: &Ctx<'_>,
+    align: bool,
+) -> (Quat, f32, Option<Alignment>) {
+    let Ctx { response, table, opts } = *ctx;
+    let f = &frames[j];
+    let regs: Vec<Registered<'_>> = (0..states.len())
+        .filter(|&i| i != j && states[i].anchored)
+        .map(|i| {
+            Registered::new(
+                &frames[i],
+                FrameCamera { orientation: states[i].orientation, ..frames[i].camera },
+                states[i].exposure,
+            )
+        })
+        .collect();
+    let keep_exposure = f.exposure.is_some() || j == 0;
+    let mut exposure = states[j].exposure;
+    let camera = FrameCamera { orientation: start, ..f.camera };
+    let view = render_registered(&regs, &camera, f.width, f.height, table, opts.clip);
+    if !keep_exposure && let Some(e) = estimate_exposure(f, &view, table, opts.clip) {
+        exposure = e;
+    }
+    if !align {
+        return (start, exposure, None);
+    }
+    let (grey_view, mask) = grey_of_view(&view, f.width, f.height, exposure, response);
+    let grey = grey_of_codes(f);
+    let Some(a) = align::align_frame(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options, j as u64) else {
+        return (start, exposure, None);
+    };
+    let refined = FrameCamera { orientation: (start * a.correction).normalize(), ..camera };
+    if !keep_exposure {
+        let view = render_registered(&regs, &refined, f.width, f.height, table, opts.clip);
+        if let Some(e) = estimate_exposure(f, &view, table, opts.clip) {
+            exposure = e;
+        }
+    }
+    (refined.orientation, exposure, Some(a))
+}
+
+/// The first frame of `j`'s burst: an earlier frame whose reported
+/// orientation equals `j`'s (a bracketed burst has one IMU reading and one
+/// pose, so its members share the first frame's registration).
+fn burst_base(j: usize, frames: &[CaptureFrame]) -> Option<usize> {
+    let q = frames[j].camera.orientation;
+    (0..j).find(|&i| mobivis_data::capture::orientation_error_deg(frames[i].camera.orientation, q) < 1e-3)
+}
+
+/// Registration of every frame (orientation, exposure): a sequential pass
+/// in capture order, retries of the frames that failed against everything
+/// anchored since, one refinement pass of every frame against all the
+/// others, then the gauge.
+fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions) -> Vec<FrameReport> {
+    let table = response.decode_table();
+    let n = frames.len();
+    let mut states: Vec<State> = frames
+        .iter()
+        .enumerate()
+        .map(|(j, f)| State {
+            orientation: f.camera.orientation,
+            exposure: f.exposure.unwrap_or(1.0),
+            anchored: j == 0,
+            alignment: None,
+        })
+        .collect();
+    let mut estimated = vec![false; n];
+    let mut burst_steps: Vec<f32> = Vec::new();
+    let bases: Vec<Option<usize>> = (0..n).map(|j| burst_base(j, frames)).collect();
+    let ctx = Ctx { response, table: &table, opts };
+    let step = |j: usize, states: &mut Vec<State>, visible: usize, estimated: &mut Vec<bool>, steps: &mut Vec<f32>| {
+        if frames[j].exposure.is_none() && j > 0 {
+            estimated[j] = true;
+        }
+        if let Some(b) = bases[j] {
+            // A burst member: the base's pose; its exposure from the
+            // previous member, pixel to pixel (one pose, one pixel grid).
+            states[j].orientation = states[b].orientation;
+            states[j].anchored = states[b].anchored;
+            if frames[j].exposure.is_none() {
+                let prev = if bases[j - 1] == Some(b) || j - 1 == b { j - 1 } else { b };
+                let p = &frames[prev];
+                let e_prev = states[prev].exposure;
+                let view: Vec<Option<[f32; 3]>> = p
+                    .rgb
+                    .iter()
+                    .map(|c| {
+                        (f32::from(c[0].max(c[1]).max(c[2])) < 255.0 - opts.clip)
+                            .then(|| c.map(|k| table[k as usize] / e_prev))
+                    })
+                    .collect();
+                if p.rgb.len() == frames[j].rgb.len()
+                    && let Some(e) = estimate_exposure(&frames[j], &view, &table, opts.clip)
+                {
+                    states[j].exposure = e;
+                    steps.push(e / e_prev);
+                } else if !steps.is_empty() {
+                    // Too little in common (a sun alone in a dark bracket):
+                    // a burst steps by one EV bias, the median step seen.
+                    let mut st = steps.clone();
+                    let mid = st.len() / 2;
+                    let (_, m, _) = st.select_nth_unstable_by(mid, f32::total_cmp);
+                    states[j].exposure = e_prev * *m;
+                } else {
+                    let (_, e, _) =
+                        align_one(j, states[b].orientation, &frames[..visible], &states[..visible], &ctx, false);
+                    states[j].exposure = e;
+                }
+            }
+            return;
+        }
+        let start = states[j].orientation;
+        let (q, e, a) = align_one(j, start, &frames[..visible], &states[..visible], &ctx, opts.align);
+        states[j].exposure = e;
+        if a.is_some() || !opts.align {
+            states[j].orientation = q;
+            states[j].alignment = a;
+            states[j].anchored = true;
+        }
+    };
+    // 1. In capture order, against what came before.
+    for j in 1..n {
+        if frames[j].exposure.is_none() {
+            states[j].exposure = states[j - 1].exposure;
+        }
+        step(j, &mut states, j + 1, &mut estimated, &mut burst_steps);
+    }
+    if opts.align {
+        // 2. Frames that failed, against everything anchored since.
+        for _ in 0..2 {
+            for j in 1..n {
+                if !states[j].anchored {
+                    step(j, &mut states, n, &mut estimated, &mut burst_steps);
+                }
+            }
+        }
+        // 3. Every aligned frame once more against all the others.
+        for j in 0..n {
+            if (states[j].alignment.is_some() || j == 0) && bases[j].is_none() {
+                let start = states[j].orientation;
+                let (q, e, a) = align_one(j, start, frames, &states, &ctx, true);
+                if let Some(a) = a {
+                    states[j].orientation = q;
+                    states[j].alignment = Some(a);
+                    if j > 0 {
+                        states[j].exposure = e;
+                    }
+                }
+            }
+        }
+        // Burst members follow their base.
+        for j in 1..n {
+            if let Some(b) = bases[j] {
+                states[j].orientation = states[b].orientation;
+                states[j].anchored = states[b].anchored;
+            }
+        }
+        // 4. The gauge: the anchored frames agree with each other but share
+        // the reference's error; the mean of reported · refined⁻¹ over them
+        // removes it (the IMU's errors are zero-mean).
+        let members: Vec<usize> = (0..n).filter(|&j| states[j].anchored).collect();
+        if members.len() > 1 {
+            let mut acc = glam::Vec4::ZERO;
+            let mut first: Option<Quat> = None;
+            for &j in &members {
+                let g = (frames[j].camera.orientation * states[j].orientation.inverse()).normalize();
+                let g = match first {
+                    Some(f) if f.dot(g) < 0.0 => -g,
+                    None => {
+                        first = Some(g);
+                        g
+                    }
+                    _ => g,
+                };
+                acc += glam::Vec4::from(g);
+            }
+            let gauge = Quat::from_vec4(acc).normalize();
+            for &j in &members {
+                states[j].orientation = (gauge * states[j].orientation).normalize();
+            }
+        }
+    }
+    states
+        .iter()
+        .zip(frames)
+        .enumerate()
+        .map(|(j, (s, f))| FrameReport {
+            orientation: s.orientation,
+            exposure: s.exposure,
+            exposure_estimated: estimated[j],
+            residual_px: s.alignment.map(|a| a.residual_px),
+            correction_deg: mobivis_data::capture::orientation_error_deg(s.orientation, f.camera.orientation),
+            matches: s.alignment.map_or(0, |a| a.matches),
+            inliers: s.alignment.map_or(0, |a| a.inliers),
+        })
+        .collect()
+}
+
+/// Merges registered frames into a `w × h` equirect: weighted radiance,
+/// coverage, filled.
+fn merge(
+    frames: &[CaptureFrame],
+    reports: &[FrameReport],
+    table: &[f32; 256],
+    opts: &CaptureOptions,
+) -> (HdrImage, Vec<u8>, f32) {
+    let (w, h) = (opts.width.max(2), opts.height.max(1));
+    let regs: Vec<Registered<'_>> = frames
+        .iter()
+        .zip(reports)
+        .map(|(f, r)| Registered::new(f, FrameCamera { orientation: r.orientation, ..f.camera }, r.exposure))
+        .collect();
+    // Taps per map pixel: enough to cover the frame pixels it spans.
+    let frame_px_per_rad = frames.iter().map(|f| f.camera.pinhole.fx).fold(0.0f32, f32::max);
+    let map_px_per_rad = w as f32 / std::f32::consts::TAU;
+    let k = ((frame_px_per_rad / map_px_per_rad).ceil() as u32).clamp(2, 4);
+    let feather = frames.iter().map(|f| f.width.min(f.height) as f32 * 0.08).fold(1.0f32, f32::max);
+    let clip = opts.clip;
+    // Each tap direction is merged over the frames on its own (weights
+    // differ by orders of magnitude between exposures, so pooling the taps
+    // would let the well-exposed dark taps outvote a bright light's), then
+    // the taps are averaged.
+    let merge_direction = |d: Vec3| -> Option<[f32; 3]> {
+        let mut sum = [0f64; 3];
+        let mut wsum = [0f64; 3];
+        let mut clipped = [0f32; 3];
+        let mut dark = [0f64; 3];
+        let mut dark_n = 0u32;
+        let mut seen = false;
+        for r in &regs {
+            let Some((fx, fy, border)) = r.locate(d) else { continue };
+            seen = true;
+            let (lin, code) = r.sample(fx, fy, table);
+            // Inverse variance: radiance from a frame carries the sensor
+            // noise ÷ its exposure, so weight ∝ e².
+            let ew = f64::from(r.exposure) * f64::from(r.exposure);
+            let edge = (border / feather).min(1.0);
+            let edge = edge * edge * (3.0 - 2.0 * edge) + 1e-3;
+            for c in 0..3 {
+                let wt = f64::from(code_weight(code[c], clip) * edge) * ew;
+                if wt > 0.0 {
+                    sum[c] += wt * f64::from(lin[c]);
+                    wsum[c] += wt;
+                } else if code[c] >= 255.0 - clip {
+                    clipped[c] = clipped[c].max(lin[c]);
+                }
+            }
+            if code[0].max(code[1]).max(code[2]) <= clip {
+                for c in 0..3 {
+                    dark[c] += f64::from(lin[c]);
+                }
+                dark_n += 1;
+            }
+        }
+        seen.then(|| {
+            std::array::from_fn(|c| {
+                if wsum[c] > 0.0 {
+                    (sum[c] / wsum[c]) as f32
+                } else if clipped[c] > 0.0 {
+                    clipped[c]
+                } else if dark_n > 0 {
+                    (dark[c] / f64::from(dark_n)) as f32
+                } else {
+                    0.0
+                }
+            })
+        })
+    };
+    let cells: Vec<([f32; 3], bool)> = (0..w * h)
+        .into_par_iter()
+        .map(|p| {
+            let (x, y) = (p % w, p / w);
+            let mut acc = [0f64; 3];
+            let mut n = 0u32;
+            for j in 0..k {
+                for i in 0..k {
+                    let u = (x as f32 + (i as f32 + 0.5) / k as f32) / w as f32;
+                    let v = (y as f32 + (j as f32 + 0.5) / k as f32) / h as f32;
+                    if let Some(c) = merge_direction(equirect_direction(u, v)) {
+                        for q in 0..3 {
+                            acc[q] += f64::from(c[q]);
+                        }
+                        n += 1;
+                    }
+                }
+            }
+            if n == 0 {
+                return ([0.0; 3], false);
+            }
+            (acc.map(|a| (a / f64::from(n)) as f32), true)
+        })
+        .collect();
+    let seen: Vec<bool> = cells.iter().map(|c| c.1).collect();
+    let px: Vec<[f32; 3]> = cells.iter().map(|c| c.0).collect();
+    let filled = push_pull(&px, &seen, w, h);
+    let mut covered = 0.0f64;
+    let mut total = 0.0f64;
+    for y in 0..h {
+        let s = ((y as f64 + 0.5) / h as f64 * std::f64::consts::PI).sin();
+        for x in 0..w {
+            total += s;
+            if seen[(y * w + x) as usize] {
+                covered += s;
+            }
+        }
+    }
+    let coverage = seen.iter().map(|&s| if s { 255 } else { 0 }).collect();
+    (HdrImage::new(w, h, filled).expect("sizes agree"), coverage, (covered / total) as f32)
+}
+
+/// Fills pixels where `known` is false from coarser levels (push-pull):
+/// each level halves the map (2 × 2 blocks, solid-angle weighted, only known
+/// pixels), then holes take the bilinear upsampling of the filled coarser
+/// level, wrapping in longitude.
+pub fn push_pull(px: &[[f32; 3]], known: &[bool], w: u32, h: u32) -> Vec<[f32; 3]> {
+    if known.iter().all(|&k| k) || !known.iter().any(|&k| k) || w < 2 || h < 2 {
+        return px.iter().zip(known).map(|(p, &k)| if k { *p } else { [0.0; 3] }).collect();
+    }
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let mut cpx = vec![[0f32; 3]; (cw * ch) as usize];
+    let mut cknown = vec![false; (cw * ch) as usize];
+    for cy in 0..ch {
+        for cx in 0..cw {
+            let mut acc = [0f64; 3];
+            let mut wsum = 0f64;
+            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                let (x, y) = (2 * cx + dx, 2 * cy + dy);
+                if x >= w || y >= h {
+                    continue;
+                }
+                let i = (y * w + x) as usize;
+                if known[i] {
+                    let s = ((y as f64 + 0.5) / h as f64 * std::f64::consts::PI).sin().max(1e-3);
+                    for c in 0..3 {
+                        acc[c] += s * f64::from(px[i][c]);
+                    }
+                    wsum += s;
+                }
+            }
+            if wsum > 0.0 {
+                let i = (cy * cw + cx) as usize;
+                cpx[i] = acc.map(|a| (a / wsum) as f32);
+                cknown[i] = true;
+            }
+        }
+    }
+    let coarse = push_pull(&cpx, &cknown, cw, ch);
+    let at = |x: i64, y: i64| coarse[(y.clamp(0, ch as i64 - 1) * cw as i64 + x.rem_euclid(cw as i64)) as usize];
+    (0..w * h)
+        .map(|p| {
+            if known[p as usize] {
+                return px[p as usize];
+            }
+            let (x, y) = (p % w, p / w);
+            let fx = (x as f32 + 0.5) / 2.0 - 0.5;
+            let fy = (y as f32 + 0.5) / 2.0 - 0.5;
+            let (x0, y0) = (fx.floor(), fy.floor());
+            let (ax, ay) = (fx - x0, fy - y0);
+            let (x0, y0) = (x0 as i64, y0 as i64);
+            mobivis_data::env::bilerp([at(x0, y0), at(x0 + 1, y0), at(x0, y0 + 1), at(x0 + 1, y0 + 1)], ax, ay)
+        })
+        .collect()
+}
+
+/// Observations for [`response::recover_response`]: directions of a
+/// Fibonacci sphere seen by at least two frames, the nearest pixel's codes
+/// (each channel a point), with the frames' log exposures.
+fn response_observations(
+    frames: &[CaptureFrame],
+    reports: &[FrameReport],
+    max_points: usize,
+) -> Vec<response::Observation> {
+    let regs: Vec<Registered<'_>> = frames
+        .iter()
+        .zip(reports)
+        .map(|(f, r)| Registered::new(f, FrameCamera { orientation: r.orientation, ..f.camera }, r.exposure))
+        .collect();
+    let n = 4000;
+    let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+    let mut out = Vec::new();
+    for i in 0..n {
+        if out.len() >= max_points {
+            break;
+        }
+        let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+        let r = (1.0 - z * z).sqrt();
+        let d = Vec3::new(r * (golden * i as f32).cos(), z, r * (golden * i as f32).sin());
+        let mut per_channel: [response::Observation; 3] = Default::default();
+        for reg in &regs {
+            if let Some((x, y, b)) = reg.locate(d)
+                && b > 2.0
+            {
+                let c = reg.frame.rgb[(y.round() as u32 * reg.frame.width + x.round() as u32) as usize];
+                for k in 0..3 {
+                    per_channel[k].push((c[k], reg.exposure.ln()));
+                }
+            }
+        }
+        for o in per_channel {
+            if o.len() >= 2 && out.len() < max_points {
+                out.push(o);
+            }
+        }
+    }
+    out
+}
+
+/// Runs the capture pipeline (see the module docs).
+pub fn capture_environment(frames: &[CaptureFrame], opts: &CaptureOptions) -> CaptureResult {
+    let (response, reports) = match &opts.response {
+        ResponseMode::Known(r) => (r.clone(), register(frames, r, opts)),
+        ResponseMode::Recover => {
+            let first = register(frames, &Response::Srgb, opts);
+            let obs = response_observations(frames, &first, 300);
+            match response::recover_response(&obs, 20.0) {
+                Some(t) => {
+                    let r = Response::Table(Box::new(t));
+                    let reports =
+                        if frames.iter().all(|f| f.exposure.is_some()) { first } else { register(frames, &r, opts) };
+                    (r, reports)
+                }
+                None => (Response::Srgb, first),
+            }
+        }
+    };
+    let table = response.decode_table();
+    let (map, coverage, coverage_fraction) = merge(frames, &reports, &table, opts);
+    CaptureResult { map, coverage, coverage_fraction, frames: reports, response }
+}
+
+/// Median `|log2(a / b)|` of luminance over pixels where `mask` is set and
+/// both are positive, and the count compared.
+pub fn median_log2_error(a: &HdrImage, b: &HdrImage, mask: Option<&[u8]>) -> (f32, usize) {
+    let mut e: Vec<f32> = a
+        .pixels()
+        .iter()
+        .zip(b.pixels())
+        .enumerate()
+        .filter(|(i, _)| mask.is_none_or(|m| m[*i] != 0))
+        .filter_map(|(_, (x, y))| {
+            let (lx, ly) = (luminance(*x), luminance(*y));
+            (lx > 0.0 && ly > 0.0).then(|| (lx / ly).log2().abs())
+        })
+        .collect();
+    if e.is_empty() {
+        return (f32::INFINITY, 0);
+    }
+    let mid = e.len() / 2;
+    let (_, m, _) = e.select_nth_unstable_by(mid, f32::total_cmp);
+    (*m, e.len())
+}
+
+/// Resamples an equirect to `w × h` by box-averaging (for comparing maps of
+/// different sizes): each output pixel the solid-angle weighted mean of
+/// `k × k` bilinear taps.
+pub fn resample_equirect(img: &HdrImage, w: u32, h: u32) -> HdrImage {
+    let k = (img.width() / w.max(1)).clamp(1, 8);
+    let px: Vec<[f32; 3]> = (0..w * h)
+        .into_par_iter()
+        .map(|p| {
+            let (x, y) = (p % w, p / w);
+            let mut acc = [0f64; 3];
+            let mut wsum = 0f64;
+            for j in 0..k {
+                for i in 0..k {
+                    let u = (x as f32 + (i as f32 + 0.5) / k as f32) / w as f32;
+                    let v = (y as f32 + (j as f32 + 0.5) / k as f32) / h as f32;
+                    let s = f64::from((v * std::f32::consts::PI).sin());
+                    let d = equirect_direction(u, v);
+                    let (uu, vv) = equirect_uv(d);
+                    let c = crate::env::equirect_sample(img, uu, vv);
+                    for q in 0..3 {
+                        acc[q] += s * f64::from(c[q]);
+                    }
+                    wsum += s;
+                }
+            }
+            acc.map(|a| (a / wsum.max(1e-12)) as f32)
+        })
+        .collect();
+    HdrImage::new(w, h, px).expect("sizes agree")
+}
+
+/// How far the SH9 irradiance of `a` is from that of `b`: over 256
+/// directions of a Fibonacci sphere, the largest and the RMS of
+/// `|E_a − E_b|`, relative to the mean of `E_b` (luminance; both maps
+/// projected through a 64² cube). Relative to the mean, not to each
+/// direction's `E_b`: under a sun the nine coefficients ring down to
+/// almost zero on the far side, where a per-direction ratio means nothing.
+pub fn irradiance_error(a: &HdrImage, b: &HdrImage) -> (f32, f32) {
+    let sh = |img: &HdrImage| {
+        crate::env::irradiance_sh9(&crate::env::project_sh9(&crate::env::equirect_to_cubemap(img, 64)))
+    };
+    let (ea, eb) = (sh(a), sh(b));
+    let n = 256;
+    let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
+    let mut diffs = Vec::with_capacity(n);
+    let mut mean = 0f64;
+    for i in 0..n {
+        let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
+        let r = (1.0 - z * z).sqrt();
+        let d = Vec3::new(r * (golden * i as f32).cos(), z, r * (golden * i as f32).sin());
+        let (la, lb) = (luminance(ea.eval(d)), luminance(eb.eval(d)));
+        diffs.push((la - lb).abs());
+        mean += f64::from(lb) / n as f64;
+    }
+    let mean = (mean as f32).max(1e-12);
+    let max = diffs.iter().copied().fold(0f32, f32::max) / mean;
+    let rms = (diffs.iter().map(|d| f64::from(d * d)).sum::<f64>() / n as f64).sqrt() as f32 / mean;
+    (max, rms)
+}
+
+/// The map divided by `scale` (to compare a relative capture with its
+/// ground truth).
+pub fn scaled(img: &HdrImage, scale: f32) -> HdrImage {
+    let px = img.pixels().iter().map(|p| p.map(|v| v / scale)).collect();
+    HdrImage::new(img.width(), img.height(), px).expect("sizes agree")
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,233 @@
+//! `mobivis capture synth` → `mobivis capture` end to end, bad manifests,
+//! and `mobivis bake ao`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use mobivis_data::HdrImage;
+
+fn mobivis(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mobivis")).args(args).output().expect("the binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("mobivis-capture-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn data_dir() -> Option<PathBuf> {
+    let p = std::env::var_os("MOBIVIS_DATA")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
+    if p.join("hdr").is_dir() {
+        return Some(p);
+    }
+    assert!(std::env::var("CI").map_or(true, |v| v != "true"), "CI=true but MOBIVIS_DATA ({}) is missing", p.display());
+    eprintln!("skipped: MOBIVIS_DATA not found at {}", p.display());
+    None
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A textured panorama with a sun 4,000× the sky: tiles (corners to match)
+/// over a vertical gradient.
+fn panorama(path: &Path) {
+    let (w, h) = (512u32, 256u32);
+    let hash = |x: u32, y: u32| {
+        let mut v = x.wrapping_mul(0x8DA6_B343) ^ y.wrapping_mul(0xD816_3841);
+        v ^= v >> 13;
+        v = v.wrapping_mul(0x5BD1_E995);
+        ((v >> 8) & 0xFFFF) as f32 / 65535.0
+    };
+    let sun = glam::Vec3::new(0.4, 0.5, -0.77).normalize();
+    let px = (0..w * h)
+        .map(|p| {
+            let (x, y) = (p % w, p / w);
+            let (u, v) = ((x as f32 + 0.5) / w as f32, (y as f32 + 0.5) / h as f32);
+            let d = mobivis_data::env::equirect_direction(u, v);
+            let tile = hash((u * 64.0) as u32, (v * 32.0) as u32);
+            let l = (0.05 + 1.2 * (1.0 - v) * (1.0 - v)) * (0.2 + 1.6 * tile)
+                + 4000.0 * ((d.dot(sun) - 1.0) * 3000.0).exp();
+            [l, l * 0.9, l * (0.7 + 0.5 * tile)]
+        })
+        .collect();
+    mobivis_io::write_exr_rgb(path, &HdrImage::new(w, h, px).unwrap()).unwrap();
+}
+
+fn report(path: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+/// The "Done when" of the capture on a generated panorama: 2° IMU noise,
+/// auto-exposure and an HDR burst through synth → capture.
+fn check_capture(env: &Path, dir: &Path, size: &str, map_size: &str) {
+    let scan = dir.join("scan");
+    let out = mobivis(&[
+        "capture",
+        "synth",
+        env.to_str().unwrap(),
+        "-o",
+        scan.to_str().unwrap(),
+        "--size",
+        size,
+        "--auto-exposure",
+        "--imu-noise",
+        "2",
+        "--hdr-burst",
+        "6",
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let manifest = scan.join("capture.json");
+    let exr = dir.join("env.exr");
+    let rep = dir.join("report.json");
+    let out = mobivis(&[
+        "capture",
+        manifest.to_str().unwrap(),
+        "-o",
+        exr.to_str().unwrap(),
+        "--size",
+        map_size,
+        "--report",
+        rep.to_str().unwrap(),
+        "--truth",
+        env.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    println!("{}", String::from_utf8_lossy(&out.stdout));
+    assert!(exr.exists() && dir.join("env.coverage.png").exists());
+    let r = report(&rep);
+    let t = &r["truth"];
+    let med = t["median_abs_log2_error"].as_f64().unwrap();
+    let irr = t["sh9_irradiance_error_max"].as_f64().unwrap();
+    let before = t["orientation_error_deg_before"].as_f64().unwrap();
+    let after = t["orientation_error_deg_after"].as_f64().unwrap();
+    assert!(med <= 0.15, "median |log2 error| {med}");
+    assert!(irr <= 0.05, "SH9 irradiance error {irr}");
+    assert!(after * 4.0 <= before && after <= 0.5, "orientation {before}° → {after}°");
+    assert!(r["totals"]["coverage"].as_f64().unwrap() > 0.99);
+    let frames = r["frames"].as_array().unwrap();
+    assert!(
+        frames.iter().all(|f| f["orientation"].as_array().unwrap().len() == 4 && f["exposure"].as_f64().unwrap() > 0.0)
+    );
+    // Most poses align (burst members share their first frame's pose and
+    // report no residual of their own).
+    let m = report(&manifest);
+    let poses =
+        m["frames"].as_array().unwrap().windows(2).filter(|w| w[0]["orientation"] != w[1]["orientation"]).count() + 1;
+    let aligned = frames.iter().filter(|f| f["residual_px"].is_number()).count();
+    assert!(aligned * 10 >= poses * 8, "{aligned} of {poses} poses aligned");
+}
+
+#[test]
+fn synth_then_capture_recovers_a_generated_panorama() {
+    let dir = scratch("generated");
+    let env = dir.join("pano.exr");
+    panorama(&env);
+    check_capture(&env, &dir, "200x150", "256x128");
+}
+
+#[test]
+fn synth_then_capture_recovers_a_real_panorama() {
+    let Some(data) = data_dir() else { return };
+    let dir = scratch("real");
+    check_capture(&data.join("hdr/blender/city.exr"), &dir, "320x240", "512x256");
+}
+
+#[test]
+fn bad_manifests_exit_2_naming_the_frame() {
+    let dir = scratch("bad");
+    for (name, w, h) in [("a.png", 32, 24), ("b.png", 32, 24), ("small.png", 16, 16)] {
+        mobivis_io::write_png(&dir.join(name), w, h, &vec![100u8; (w * h * 4) as usize]).unwrap();
+    }
+    let frame = |img: &str| serde_json::json!({"image": img, "orientation": [1, 0, 0, 0], "fx": 30, "fy": 30, "cx": 16, "cy": 12});
+    let mut quat = frame("b.png");
+    quat["orientation"] = serde_json::json!([0.9, 0.1, 0, 0]);
+    let mut focal = frame("b.png");
+    focal["fy"] = 0.into();
+    let cases = [
+        ("missing", vec![frame("a.png"), frame("nope.png")], "frame 1 (nope.png)"),
+        ("quat", vec![frame("a.png"), quat], "not a unit quaternion"),
+        ("focal", vec![frame("a.png"), focal], "focal length fy"),
+        ("mixed", vec![frame("a.png"), frame("small.png")], "frame 1 (small.png) is 16×16 but frame 0 is 32×24"),
+    ];
+    for (case, frames, want) in cases {
+        let m = dir.join(format!("{case}.json"));
+        std::fs::write(&m, serde_json::json!({ "frames": frames }).to_string()).unwrap();
+        let out_exr = dir.join(format!("{case}.exr"));
+        let res = mobivis(&["capture", m.to_str().unwrap(), "-o", out_exr.to_str().unwrap()]);
+        let e = stderr(&res);
+        assert_eq!(res.status.code(), Some(2), "{case}: {e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{case}: {e}");
+        assert!(e.contains(want) && e.contains(&format!("{case}.json")), "{case}: {e}");
+        assert!(!out_exr.exists());
+    }
+    // Bad options.
+    let m = dir.join("quat.json");
+    for args in [
+        vec!["capture", m.to_str().unwrap(), "-o", "x.exr", "--size", "100x100"],
+        vec!["capture", m.to_str().unwrap(), "-o", "x.exr", "--align", "sift"],
+        vec!["capture", m.to_str().unwrap(), "-o", "x.png"],
+        vec!["capture", "synth", "nope.hdr", "-o", "scan", "--fov", "0"],
+    ] {
+        let res = mobivis(&args);
+        assert_eq!(res.status.code(), Some(2), "{args:?}: {}", stderr(&res));
+    }
+}
+
+/// A 2 × 2 floor with a 1-wide box standing in the middle, as OBJ.
+fn box_on_floor(path: &Path) {
+    let mut s = String::from("v -2 0 -2\nv 2 0 -2\nv 2 0 2\nv -2 0 2\nf 1 3 2\nf 1 4 3\n");
+    let c = [(-0.5, 0.0, -0.5), (0.5, 0.0, -0.5), (0.5, 0.0, 0.5), (-0.5, 0.0, 0.5)];
+    for (x, y, z) in c {
+        s += &format!("v {x} {y} {z}\n");
+    }
+    for (x, _, z) in c {
+        s += &format!("v {x} 1 {z}\n");
+    }
+    // Box faces (outward), vertices 5..12.
+    for f in ["5 6 10 9", "6 7 11 10", "7 8 12 11", "8 5 9 12", "9 10 11 12"] {
+        s += &format!("f {f}\n");
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+#[test]
+fn bake_ao_writes_vertex_and_ground_ao_and_refuses_bad_input() {
+    let dir = scratch("ao");
+    let model = dir.join("box.obj");
+    box_on_floor(&model);
+    let out = dir.join("ao");
+    let res =
+        mobivis(&["bake", "ao", model.to_str().unwrap(), "-o", out.to_str().unwrap(), "--rays", "256", "--ground"]);
+    assert!(res.status.success(), "{}", stderr(&res));
+    let m = report(&out.join("manifest.json"));
+    assert_eq!(m["mode"], "per-vertex");
+    let bytes = std::fs::read(out.join("vertex_ao.bin")).unwrap();
+    let vertices: u64 = m["meshes"].as_array().unwrap().iter().map(|x| x["count"].as_u64().unwrap()).sum();
+    assert_eq!(bytes.len() as u64, 4 * vertices);
+    let ao: Vec<f32> = bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+    assert!(ao.iter().all(|a| (0.0..=1.0).contains(a)));
+    // The box's top corners are open (access 1); its base corners sit in a
+    // floor/wall crease (access ½ of a wall… less at the corner): below 0.75.
+    assert!(ao.iter().any(|&a| a > 0.99) && ao.iter().any(|&a| a < 0.75), "{ao:?}");
+    let g = image::open(out.join("ground.png")).unwrap().to_luma8();
+    let (w, h) = g.dimensions();
+    // Dark under the box, open far from it.
+    assert!(g.get_pixel(w / 2, h / 2)[0] < 40 && g.get_pixel(1, 1)[0] > 200);
+    // Bad input: exit 2, one line, no output.
+    for args in [
+        vec!["bake", "ao", "missing.obj", "-o", "x"],
+        vec!["bake", "ao", model.to_str().unwrap(), "-o", "y", "--rays", "0"],
+        vec!["bake", "ao", model.to_str().unwrap(), "-o", "z", "--lightmap", "64"],
+    ] {
+        let res = mobivis(&args);
+        let e = stderr(&res);
+        assert_eq!(res.status.code(), Some(2), "{args:?}: {e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
+        assert!(!Path::new(args[4]).exists());
+    }
+}
