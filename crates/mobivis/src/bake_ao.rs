@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 use mobivis_bake::ao_bake::{AoBakeOptions, ground_ao, lightmap_ao, vertex_ao};
 use serde_json::json;
@@ -89,10 +89,7 @@ pub(crate) fn run(a: &BakeAoArgs) -> Result<()> {
     }
     let t0 = Instant::now();
     let out = &a.output;
-    let tmp = out.with_extension(format!("partial-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).with_context(|| format!("{}: cannot create the output folder", tmp.display()))?;
-    let result = (|| -> Result<serde_json::Value> {
+    let manifest = crate::outdir::write_folder(out, "manifest.json", "an AO bake", |tmp| {
         let mut meshes = Vec::new();
         let mut sum = 0f64;
         let mut count = 0usize;
@@ -148,23 +145,7 @@ pub(crate) fn run(a: &BakeAoArgs) -> Result<()> {
         });
         mobivis_io::atomic_write(&tmp.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
         Ok(manifest)
-    })();
-    let manifest = match result {
-        Ok(m) => m,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(e);
-        }
-    };
-    if out.exists() {
-        if !out.join("manifest.json").exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true)
-        {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(bad(format!("{}: exists and is not an AO bake; not overwriting it", out.display())));
-        }
-        std::fs::remove_dir_all(out).with_context(|| format!("{}: cannot replace the old bake", out.display()))?;
-    }
-    std::fs::rename(&tmp, out).with_context(|| format!("{}: cannot move the bake into place", out.display()))?;
+    })?;
     println!(
         "{}: {} AO of {} triangles with {} rays in {:.2} s (mean access {:.3}){} → {}",
         a.model.display(),

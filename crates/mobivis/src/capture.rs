@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, Subcommand};
 use mobivis_bake::capture::synth::{SynthOptions, synth_capture};
 use mobivis_bake::capture::{
@@ -177,10 +177,7 @@ fn run_synth(a: &SynthArgs) -> Result<()> {
     let t0 = Instant::now();
     let frames = synth_capture(&env, &opts);
     let out = &a.output;
-    let tmp = out.with_extension(format!("partial-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).with_context(|| format!("{}: cannot create the output folder", tmp.display()))?;
-    let result = (|| -> Result<()> {
+    crate::outdir::write_folder(out, "capture.json", "a capture folder", |tmp| {
         let mut entries = Vec::with_capacity(frames.len());
         for (i, f) in frames.iter().enumerate() {
             let name = format!("frame_{i:03}.png");
@@ -199,20 +196,7 @@ fn run_synth(a: &SynthArgs) -> Result<()> {
         }
         mobivis_io::write_capture_manifest(&tmp.join("capture.json"), &entries)?;
         Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e);
-    }
-    if out.exists() {
-        if !out.join("capture.json").exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true)
-        {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(bad(format!("{}: exists and is not a capture folder; not overwriting it", out.display())));
-        }
-        std::fs::remove_dir_all(out).with_context(|| format!("{}: cannot replace the old capture", out.display()))?;
-    }
-    std::fs::rename(&tmp, out).with_context(|| format!("{}: cannot move the capture into place", out.display()))?;
+    })?;
     let imu: f32 =
         frames.iter().map(|f| orientation_error_deg(f.true_orientation, f.frame.camera.orientation)).sum::<f32>()
             / frames.len() as f32;

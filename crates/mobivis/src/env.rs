@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use mobivis_bake::env as cpu;
 use mobivis_data::{Cubemap, HdrImage, Sh9};
 use mobivis_gpu::Gpu;
@@ -277,12 +277,9 @@ fn ktx_format_name(f: Ktx2Format) -> &'static str {
     }
 }
 
-/// Writes the bake into `out` through a sibling temp folder renamed at the end.
+/// Writes the bake into `out` atomically ([`crate::outdir::write_folder`]).
 pub(crate) fn write(out: &Path, b: &Baked, p: &BakeParams, format: Ktx2Format, source: &str) -> Result<()> {
-    let tmp = out.with_extension(format!("partial-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).with_context(|| format!("{}: cannot create the output folder", tmp.display()))?;
-    let result = (|| -> Result<()> {
+    crate::outdir::write_folder(out, "manifest.json", "an environment bake", |tmp| {
         let fname = ktx_format_name(format);
         let mut outputs = Vec::new();
         if let Some(e) = &b.irradiance {
@@ -332,21 +329,7 @@ pub(crate) fn write(out: &Path, b: &Baked, p: &BakeParams, format: Ktx2Format, s
         });
         mobivis_io::atomic_write(&tmp.join("manifest.json"), serde_json::to_string_pretty(&manifest)?.as_bytes())?;
         Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e);
-    }
-    if out.exists() {
-        if !out.join("manifest.json").exists() && std::fs::read_dir(out).map(|mut d| d.next().is_some()).unwrap_or(true)
-        {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(bad(format!("{}: exists and is not an environment bake; not overwriting it", out.display())));
-        }
-        std::fs::remove_dir_all(out).with_context(|| format!("{}: cannot replace the old bake", out.display()))?;
-    }
-    std::fs::rename(&tmp, out).with_context(|| format!("{}: cannot move the bake into place", out.display()))?;
-    Ok(())
+    })
 }
 
 pub(crate) fn params(a: &BakeEnvArgs) -> Result<BakeParams> {

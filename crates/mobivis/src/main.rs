@@ -12,6 +12,7 @@ mod env;
 mod errors;
 mod info;
 mod mpr;
+mod outdir;
 mod render;
 mod scene;
 mod serve;

@@ -1,36 +1,19 @@
 //! `mobivis capture synth` → `mobivis capture` end to end, bad manifests,
 //! and `mobivis bake ao`.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
+use std::path::{Path, PathBuf};
+
+use common::{mobivis, stderr};
 use mobivis_data::HdrImage;
 
-fn mobivis(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mobivis")).args(args).output().expect("the binary runs")
-}
-
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mobivis-capture-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch_in("capture", name)
 }
 
 fn data_dir() -> Option<PathBuf> {
-    let p = std::env::var_os("MOBIVIS_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    if p.join("hdr").is_dir() {
-        return Some(p);
-    }
-    assert!(std::env::var("CI").map_or(true, |v| v != "true"), "CI=true but MOBIVIS_DATA ({}) is missing", p.display());
-    eprintln!("skipped: MOBIVIS_DATA not found at {}", p.display());
-    None
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    common::data_dir_with("hdr")
 }
 
 /// A textured panorama with a sun 4,000× the sky: tiles (corners to match)

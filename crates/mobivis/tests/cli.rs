@@ -1,31 +1,20 @@
 //! End-to-end tests of the `mobivis` binary: exit codes, error lines, the
 //! exact mode on real data, the demo, and GPU against `--cpu`.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn mobivis(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_mobivis")).args(args).output().expect("the binary runs")
-}
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use common::{mobivis, stderr};
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("mobivis-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch_in("cli", name)
 }
 
 /// The real datasets, or `None` (skipped) — but under CI they must be there.
 fn data_dir() -> Option<PathBuf> {
-    let p = std::env::var_os("MOBIVIS_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    if p.join("volumes").is_dir() {
-        return Some(p);
-    }
-    assert!(std::env::var("CI").map_or(true, |v| v != "true"), "CI=true but MOBIVIS_DATA ({}) is missing", p.display());
-    eprintln!("skipped: MOBIVIS_DATA not found at {}", p.display());
-    None
+    common::data_dir_with("volumes")
 }
 
 fn has_gpu() -> bool {
@@ -39,10 +28,6 @@ fn assert_bad_input(args: &[&str], output: &Path) {
     assert_eq!(res.status.code(), Some(2), "{args:?}: {e}");
     assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
     assert!(!output.exists(), "{args:?}: no output after a failure");
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 #[test]
