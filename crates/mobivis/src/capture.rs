@@ -362,7 +362,8 @@ fn run_merge(a: &MergeArgs) -> Result<()> {
     let cov = coverage_path(out);
     let rgba: Vec<u8> = r.coverage.iter().flat_map(|&c| [c, c, c, 255]).collect();
     mobivis_io::write_png(&cov, r.map.width(), r.map.height(), &rgba)?;
-    let aligned = r.frames.iter().filter(|f| f.residual_px.is_some()).count();
+    let aligned = r.frames.iter().filter(|f| matches!(f.method, "features" | "photometric")).count();
+    let photometric = r.frames.iter().filter(|f| f.method == "photometric").count();
     let estimated = r.frames.iter().filter(|f| f.exposure_estimated).count();
     if let Some(rp) = &a.report {
         let frames_json: Vec<_> = manifest
@@ -372,7 +373,7 @@ fn run_merge(a: &MergeArgs) -> Result<()> {
             .map(|(m, f)| {
                 let q = f.orientation;
                 json!({"image": m.image, "orientation": [q.w, q.x, q.y, q.z], "exposure": f.exposure,
-                       "exposure_estimated": f.exposure_estimated, "residual_px": f.residual_px,
+                       "exposure_estimated": f.exposure_estimated, "residual_px": f.residual_px, "method": f.method,
                        "correction_deg": f.correction_deg, "matches": f.matches, "inliers": f.inliers,
                        "true_orientation_error_deg": m.true_orientation.map(|t| orientation_error_deg(t, q))})
             })
@@ -385,7 +386,7 @@ fn run_merge(a: &MergeArgs) -> Result<()> {
             "response": r.response.name(),
             "align": a.align,
             "frames": frames_json,
-            "totals": {"frames": r.frames.len(), "aligned": aligned, "exposures_estimated": estimated,
+            "totals": {"frames": r.frames.len(), "aligned": aligned, "aligned_photometric": photometric, "exposures_estimated": estimated,
                        "coverage": r.coverage_fraction, "seconds": t_capture, "load_seconds": t_load,
                        "ms_per_frame": 1000.0 * t_capture / r.frames.len() as f64},
         });
@@ -397,7 +398,7 @@ fn run_merge(a: &MergeArgs) -> Result<()> {
         mobivis_io::atomic_write(rp, serde_json::to_string_pretty(&report)?.as_bytes())?;
     }
     println!(
-        "{} frames → {} ({}×{}), coverage {:.1} %, {aligned} aligned, {estimated} exposures estimated, {:.2} s ({:.0} ms/frame)",
+        "{} frames → {} ({}×{}), coverage {:.1} %, {aligned} aligned ({photometric} photometric), {estimated} exposures estimated, {:.2} s ({:.0} ms/frame)",
         r.frames.len(),
         out.display(),
         r.map.width(),

@@ -64,8 +64,11 @@ pub struct Alignment {
     pub matches: usize,
     /// RANSAC inliers.
     pub inliers: usize,
-    /// RMS distance of the inliers after the correction, pixels.
+    /// RMS distance of the inliers after the correction, pixels (NaN for
+    /// a photometric alignment, which has no point pairs).
     pub residual_px: f32,
+    /// Found by [`align_photometric`] (no features), not by matching.
+    pub photometric: bool,
 }
 
 /// Keypoints and their descriptors of one image.
@@ -255,8 +258,63 @@ pub fn kabsch(pairs: &[(Vec3, Vec3)]) -> Mat3 {
 
 /// Matches the frame (`frame`, all pixels usable) against the rendered
 /// view (`view`, usable where `view_mask`) of the same camera and returns
-/// the correction, or `None` when too few matches agree.
+/// the correction, or `None` when too few matches agree. Tried at full
+/// resolution, then at ½ and ¼ (box-filtered, the intrinsics scaled):
+/// frames blurrier than their pixels (a panorama coarser than the camera,
+/// motion blur) have their corners at a coarser scale.
 pub fn align_frame(
+    frame: &GrayImage,
+    view: &GrayImage,
+    view_mask: &[bool],
+    pinhole: &Pinhole,
+    opts: &AlignOptions,
+    seed: u64,
+) -> Option<Alignment> {
+    if let Some(a) = align_at_scale(frame, view, view_mask, pinhole, opts, seed) {
+        return Some(a);
+    }
+    let (mut f, mut v, mut m, mut p) = (frame.clone(), view.clone(), view_mask.to_vec(), *pinhole);
+    for _ in 0..2 {
+        let (w, h) = f.dimensions();
+        if w < 4 * PATCH_MARGIN || h < 4 * PATCH_MARGIN {
+            return None;
+        }
+        (f, v, m) = (half(&f), half(&v), half_mask(&m, w, h));
+        // Pixel centres: u' + ½ = (u + ½) / 2.
+        p = Pinhole { fx: p.fx * 0.5, fy: p.fy * 0.5, cx: p.cx * 0.5, cy: p.cy * 0.5 };
+        if let Some(a) = align_at_scale(&f, &v, &m, &p, opts, seed) {
+            // Residuals in full-resolution pixels.
+            let scale = pinhole.fx / p.fx;
+            return Some(Alignment { residual_px: a.residual_px * scale, ..a });
+        }
+    }
+    None
+}
+
+/// 2 × 2 box downsampling (odd edges dropped).
+fn half(img: &GrayImage) -> GrayImage {
+    let (w, h) = (img.width() / 2, img.height() / 2);
+    GrayImage::from_fn(w, h, |x, y| {
+        let s: u32 = [(0, 0), (1, 0), (0, 1), (1, 1)]
+            .iter()
+            .map(|(dx, dy)| img.get_pixel(2 * x + dx, 2 * y + dy)[0] as u32)
+            .sum();
+        imageproc::image::Luma([((s + 2) / 4) as u8])
+    })
+}
+
+/// A mask downsampled with [`half`]: usable only where all four are.
+fn half_mask(m: &[bool], w: u32, h: u32) -> Vec<bool> {
+    let (hw, hh) = (w / 2, h / 2);
+    (0..hw * hh)
+        .map(|i| {
+            let (x, y) = (2 * (i % hw), 2 * (i / hw));
+            [(0, 0), (1, 0), (0, 1), (1, 1)].iter().all(|(dx, dy)| m[((y + dy) * w + x + dx) as usize])
+        })
+        .collect()
+}
+
+fn align_at_scale(
     frame: &GrayImage,
     view: &GrayImage,
     view_mask: &[bool],
@@ -318,7 +376,125 @@ pub fn align_frame(
     }
     let sq: f32 = best.iter().map(|&k| (c * pairs[k].0 - pairs[k].1).length_squared()).sum();
     let residual_px = (sq / best.len() as f32).sqrt() * f;
-    Some(Alignment { correction, matches: pairs.len(), inliers: best.len(), residual_px })
+    Some(Alignment { correction, matches: pairs.len(), inliers: best.len(), residual_px, photometric: false })
+}
+
+/// Photometric alignment for frames without features (clear sky, a blank
+/// wall): Gauss–Newton on the rotation vector `ω` of the camera-frame
+/// correction, minimizing `Σ (F(x) − V(π(exp(ω)·ray(x))) − b)²` over the
+/// frame's pixels at ¼ resolution (box-filtered; `b` the mean offset, for a
+/// residual exposure error), with a prior pulling `ω` to zero (the IMU) so
+/// directions the image does not constrain — the roll about a uniform
+/// gradient — stay where the IMU put them. Accepted when the RMS residual
+/// drops by 10 % and the correction stays within `max_correction_deg`.
+pub fn align_photometric(
+    frame: &GrayImage,
+    view: &GrayImage,
+    view_mask: &[bool],
+    pinhole: &Pinhole,
+    opts: &AlignOptions,
+) -> Option<Alignment> {
+    let (mut f, mut v, mut m, mut p) = (frame.clone(), view.clone(), view_mask.to_vec(), *pinhole);
+    for _ in 0..2 {
+        let (w, h) = f.dimensions();
+        if w < 16 || h < 16 {
+            return None;
+        }
+        (f, v, m) = (half(&f), half(&v), half_mask(&m, w, h));
+        p = Pinhole { fx: p.fx * 0.5, fy: p.fy * 0.5, cx: p.cx * 0.5, cy: p.cy * 0.5 };
+    }
+    let (w, h) = v.dimensions();
+    let samples: Vec<(Vec3, f32)> = f
+        .enumerate_pixels()
+        .filter(|(_, _, px)| (6..=249).contains(&px[0]))
+        .map(|(x, y, px)| (p.ray(x as f32, y as f32), px[0] as f32))
+        .collect();
+    let view_at = |q: glam::Vec2| -> Option<f32> {
+        if q.x < 0.0 || q.y < 0.0 || q.x > (w - 1) as f32 || q.y > (h - 1) as f32 {
+            return None;
+        }
+        let (x0, y0) = (q.x.floor() as u32, q.y.floor() as u32);
+        let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+        let ok = |x: u32, y: u32| m[(y * w + x) as usize];
+        if !(ok(x0, y0) && ok(x1, y0) && ok(x0, y1) && ok(x1, y1)) {
+            return None;
+        }
+        let g = |x: u32, y: u32| v.get_pixel(x, y)[0] as f32;
+        let (ax, ay) = (q.x - x0 as f32, q.y - y0 as f32);
+        let top = g(x0, y0) + (g(x1, y0) - g(x0, y0)) * ax;
+        let bot = g(x0, y1) + (g(x1, y1) - g(x0, y1)) * ax;
+        let val = top + (bot - top) * ay;
+        (6.0..=249.0).contains(&val).then_some(val)
+    };
+    // Residuals at ω over the samples the view covers at ω and at `base`.
+    let residuals = |omega: Vec3| -> Vec<Option<f32>> {
+        let c = Quat::from_scaled_axis(omega);
+        samples.iter().map(|(a, fv)| p.project(c * *a).and_then(view_at).map(|vv| fv - vv)).collect()
+    };
+    let rms = |r: &[Option<f32>]| -> Option<(f32, f32, usize)> {
+        let vals: Vec<f32> = r.iter().flatten().copied().collect();
+        if vals.len() < 200 {
+            return None;
+        }
+        let mean = vals.iter().sum::<f32>() / vals.len() as f32;
+        let sq = vals.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / vals.len() as f32;
+        Some((sq.sqrt(), mean, vals.len()))
+    };
+    let (rms0, _, _) = rms(&residuals(Vec3::ZERO))?;
+    let prior = (opts.max_correction_deg * 0.25).to_radians();
+    let hstep = 0.05f32.to_radians();
+    let mut omega = Vec3::ZERO;
+    let mut current = rms0;
+    for _ in 0..12 {
+        let r0 = residuals(omega);
+        let (_, mean0, _) = rms(&r0)?;
+        let plus: Vec<Vec<Option<f32>>> = (0..3)
+            .map(|k| residuals(omega + Vec3::from_array(std::array::from_fn(|i| if i == k { hstep } else { 0.0 }))))
+            .collect();
+        let mut jtj = Mat3::ZERO;
+        let mut jtr = Vec3::ZERO;
+        let mut n = 0f32;
+        for (i, r) in r0.iter().enumerate() {
+            let Some(r) = r else { continue };
+            let (Some(a), Some(b), Some(c)) = (plus[0][i], plus[1][i], plus[2][i]) else { continue };
+            let j = Vec3::new(a - r, b - r, c - r) / hstep;
+            jtj += Mat3::from_cols(j * j.x, j * j.y, j * j.z);
+            jtr += j * (r - mean0);
+            n += 1.0;
+        }
+        if n < 200.0 {
+            return None;
+        }
+        // The IMU prior: residual variance per sample / prior variance.
+        let lambda = n * (current * current).max(1.0) / (prior * prior) * 1e-3;
+        let hmat = jtj + Mat3::from_diagonal(Vec3::splat(lambda));
+        if hmat.determinant().abs() < 1e-12 {
+            return None;
+        }
+        let step = -(hmat.inverse() * (jtr + lambda * omega));
+        let next = omega + step;
+        let Some((r_next, _, _)) = rms(&residuals(next)) else { break };
+        if r_next >= current {
+            break;
+        }
+        omega = next;
+        current = r_next;
+        if step.length() < 0.005f32.to_radians() {
+            break;
+        }
+    }
+    let deg = omega.length().to_degrees();
+    if current > 0.9 * rms0 || deg > opts.max_correction_deg || deg == 0.0 {
+        return None;
+    }
+    let n = samples.len();
+    Some(Alignment {
+        correction: Quat::from_scaled_axis(omega),
+        matches: n,
+        inliers: n,
+        residual_px: f32::NAN,
+        photometric: true,
+    })
 }
 
 #[cfg(test)]

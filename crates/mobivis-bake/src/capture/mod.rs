@@ -154,8 +154,13 @@ pub struct FrameReport {
     pub exposure: f32,
     /// Whether the exposure was estimated from the overlap.
     pub exposure_estimated: bool,
-    /// RMS inlier distance of the alignment, pixels (`None`: not aligned).
+    /// RMS inlier distance of the feature alignment, pixels (`None`: not
+    /// aligned by features).
     pub residual_px: Option<f32>,
+    /// How the orientation was found: `features`, `photometric` (no
+    /// features: the image itself matched), `burst` (a burst member, its
+    /// first frame's pose) or `imu` (as reported, only the gauge applied).
+    pub method: &'static str,
     /// Angle between the reported and the final orientation, degrees.
     pub correction_deg: f32,
     /// Descriptor matches and RANSAC inliers (0 when not aligned).
@@ -410,7 +415,9 @@ fn align_one(
     }
     let (grey_view, mask) = grey_of_view(&view, f.width, f.height, exposure, response);
     let grey = grey_of_codes(f);
-    let Some(a) = align::align_frame(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options, j as u64) else {
+    let found = align::align_frame(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options, j as u64)
+        .or_else(|| align::align_photometric(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options));
+    let Some(a) = found else {
         return (start, exposure, None);
     };
     let refined = FrameCamera { orientation: (start * a.correction).normalize(), ..camera };
@@ -572,7 +579,13 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
             orientation: s.orientation,
             exposure: s.exposure,
             exposure_estimated: estimated[j],
-            residual_px: s.alignment.map(|a| a.residual_px),
+            residual_px: s.alignment.and_then(|a| (!a.photometric).then_some(a.residual_px)),
+            method: match (s.alignment, bases[j]) {
+                (Some(a), _) if a.photometric => "photometric",
+                (Some(_), _) => "features",
+                (None, Some(_)) if s.anchored => "burst",
+                _ => "imu",
+            },
             correction_deg: mobivis_data::capture::orientation_error_deg(s.orientation, f.camera.orientation),
             matches: s.alignment.map_or(0, |a| a.matches),
             inliers: s.alignment.map_or(0, |a| a.inliers),

@@ -143,3 +143,33 @@ fn bursts_keep_the_sun() {
     assert!((m[1] / t[1] - 1.0).abs() < 0.03);
     assert!(emax < 0.05);
 }
+
+/// A panorama without corners (smooth gradients, like a clear sky):
+/// features find nothing, the photometric alignment still takes out most
+/// of the IMU's error.
+#[test]
+fn featureless_frames_align_photometrically() {
+    let (w, h) = (512u32, 256u32);
+    let px = (0..w * h)
+        .map(|p| {
+            let (u, v) = (((p % w) as f32 + 0.5) / w as f32, ((p / w) as f32 + 0.5) / h as f32);
+            let d = equirect_direction(u, v);
+            let l = 0.3 + 0.25 * (3.0 * d.x + 1.0).sin() * (2.0 * d.y).cos() + 0.2 * (4.0 * d.z).sin();
+            [l * 1.1, l, 0.9 * l + 0.05]
+        })
+        .collect();
+    let env = HdrImage::new(w, h, px).unwrap();
+    let opts =
+        SynthOptions { width: 160, height: 120, imu_noise_deg: 2.0, noise_sigma: 0.001, ..SynthOptions::default() };
+    let s = synth_capture(&env, &opts);
+    let r = capture_environment(&frames_of(&s), &CaptureOptions { width: 256, height: 128, ..Default::default() });
+    let err = |q: &dyn Fn(usize) -> Quat| {
+        s.iter().enumerate().map(|(i, f)| orientation_error_deg(f.true_orientation, q(i))).sum::<f32>() / s.len() as f32
+    };
+    let before = err(&|i| s[i].frame.camera.orientation);
+    let after = err(&|i| r.frames[i].orientation);
+    let photometric = r.frames.iter().filter(|f| f.method == "photometric").count();
+    eprintln!("smooth panorama: {before:.2}° → {after:.2}°, {photometric} of {} photometric", s.len());
+    assert!(photometric * 2 > s.len(), "{photometric} photometric");
+    assert!(after < 0.6 * before, "{before:.2}° → {after:.2}°");
+}
