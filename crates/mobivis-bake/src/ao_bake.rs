@@ -170,6 +170,46 @@ pub fn ground_ao_in(
     GroundAo { size, height, min, max, access: access_at(&bvh, &pts, opts, bias) }
 }
 
+/// The differential-rendering factor of the ground plane `y = height` over
+/// the square `[min, max]` (world x, z): the irradiance a point of the plane
+/// receives from `env` with the object there over the irradiance without it
+/// — its AO and its shadows together. The environment's brightest texels
+/// (a sun) are traced as lights with shadow rays, the rest with `rays`
+/// cosine-distributed rays ([`crate::lightmap::Tracer`]).
+pub fn ground_shadow(
+    scene: &Scene,
+    env: &mobivis_data::Cubemap,
+    size: u32,
+    height: f32,
+    min: glam::Vec2,
+    max: glam::Vec2,
+    rays: u32,
+) -> GroundAo {
+    let (residual, lights) = mobivis_data::env::extract_lights(env, crate::lightmap::MAX_BAKED_ENV_LIGHTS);
+    let suns: Vec<crate::lightmap::BakeSun> =
+        lights.iter().map(|l| crate::lightmap::BakeSun { direction: l.dir, color: Vec3::from(l.power) }).collect();
+    let dirs = cosine_directions(rays.max(1));
+    let bvh = scene_bvh(scene);
+    let empty = Bvh::new(Vec::new());
+    let bias = 1e-4 * scene.bounds().size().length().max(1e-6);
+    let with = crate::lightmap::Tracer { bvh: &bvh, env: &residual, suns: &suns, dirs: &dirs, bias };
+    let without = crate::lightmap::Tracer { bvh: &empty, ..with };
+    let size = size.max(1);
+    let access = (0..size * size)
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = ((i % size) as f32 + 0.5, (i / size) as f32 + 0.5);
+            let p =
+                Vec3::new(min.x + (max.x - min.x) * x / size as f32, height, min.y + (max.y - min.y) * y / size as f32);
+            let rot = rotation(i as usize);
+            let lum = |e: [f32; 3]| 0.2126 * e[0] + 0.7152 * e[1] + 0.0722 * e[2];
+            let (a, b) = (lum(with.irradiance(p, Vec3::Y, rot)), lum(without.irradiance(p, Vec3::Y, rot)));
+            if b > 0.0 { (a / b).clamp(0.0, 1.0) } else { 1.0 }
+        })
+        .collect();
+    GroundAo { size, height, min, max, access }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -262,6 +302,18 @@ mod tests {
         assert!((one - 0.5).abs() < 0.01, "wall: {one}");
         let corner = probe(vec![floor, wall_x, wall_z]);
         assert!((corner - 0.25).abs() < 0.01, "corner: {corner}");
+    }
+
+    /// Under a sun straight overhead a sphere shadows the disc below it
+    /// (ratio = the sky's share) and leaves the far ground lit.
+    #[test]
+    fn ground_shadow_falls_below_the_sun() {
+        let s = scene(vec![sphere(Vec3::new(0.0, 2.0, 0.0), 1.0, 24)]);
+        let env = mobivis_data::Cubemap::from_fn(16, |d| if d.y > 0.99 { [5000.0; 3] } else { [0.1; 3] });
+        let g = ground_shadow(&s, &env, 16, 0.0, glam::Vec2::splat(-4.0), glam::Vec2::splat(4.0), 256);
+        let centre = g.sample(0.0, 0.0);
+        let far = g.sample(3.7, 3.7);
+        assert!(centre < 0.2 && far > 0.95, "centre {centre}, far {far}");
     }
 
     /// The sphere's own vertices are unoccluded by it (convex).

@@ -30,6 +30,7 @@
 
 pub mod ao;
 pub mod ao_bake;
+pub mod ar;
 pub mod bvh;
 pub mod capture;
 pub mod compress;

@@ -51,7 +51,9 @@ pub(crate) struct MergeArgs {
     /// Camera response: srgb, gamma2.2 (any gammaG), linear, filmic, or recover (Debevec–Malik from the overlaps).
     #[arg(long, default_value = "srgb")]
     pub(crate) response: String,
-    /// Orientation refinement: none (trust the IMU) or features (FAST + BRIEF + RANSAC on a rotation).
+    /// Orientation refinement: none (trust the IMU), features (FAST + BRIEF + RANSAC on a rotation), or
+    /// photometric (features, and for frames without any, Gauss-Newton on the image itself: for featureless sky;
+    /// on blank walls it can settle wrongly).
     #[arg(long, default_value = "features")]
     pub(crate) align: String,
     /// Per-frame report (refined orientation, estimated exposure, residual_px) and totals (coverage) as JSON.
@@ -327,12 +329,13 @@ pub(crate) fn capture_options(size: &str, response: &str, align: &str) -> Result
             bad(format!("--response '{s}': expected srgb, linear, filmic, gammaG (e.g. gamma2.2) or recover"))
         })?),
     };
-    let align = match align {
-        "features" => true,
-        "none" => false,
-        s => return Err(bad(format!("--align '{s}': expected none or features"))),
+    let (align, photometric) = match align {
+        "features" => (true, false),
+        "photometric" => (true, true),
+        "none" => (false, false),
+        s => return Err(bad(format!("--align '{s}': expected none, features or photometric"))),
     };
-    Ok(CaptureOptions { width: w, height: h, response, align, ..CaptureOptions::default() })
+    Ok(CaptureOptions { width: w, height: h, response, align, photometric, ..CaptureOptions::default() })
 }
 
 /// `NAME.coverage.png` beside `NAME.exr`.

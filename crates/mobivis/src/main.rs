@@ -2,6 +2,7 @@
 //! work lives in the libraries.
 
 mod ao;
+mod ar;
 mod bake_ao;
 mod bake_volume;
 mod bench;
@@ -97,6 +98,9 @@ enum RenderWhat {
     Mpr(Box<mpr::RenderMprArgs>),
     /// Screen-space ambient occlusion of a mesh (Crytek, Alchemy, HBAO, StarCraft II, GTAO), or its ray-traced reference.
     Ao(Box<ao::RenderAoArgs>),
+    /// AR compositing: a model lit by a captured environment (SH9 + GGX, times its baked AO) over a photograph,
+    /// the ground proxy's AO and shadow multiplied onto it (differential rendering).
+    Ar(Box<ar::RenderArArgs>),
 }
 
 #[derive(Debug, Subcommand)]
@@ -126,6 +130,7 @@ fn main() -> ExitCode {
         Command::Render { what: RenderWhat::Scene(a) } => scene::run_render(&a),
         Command::Render { what: RenderWhat::Ao(a) } => ao::run_render(&a),
         Command::Render { what: RenderWhat::Mpr(a) } => mpr::run(&a),
+        Command::Render { what: RenderWhat::Ar(a) } => ar::run(&a),
         Command::Capture(a) => capture::run(&a),
         Command::Demo { out, size } => demo::run(&out, &size),
         Command::Serve(a) => serve::run(&a),

@@ -214,3 +214,113 @@ fn bake_ao_writes_vertex_and_ground_ao_and_refuses_bad_input() {
         assert!(!Path::new(args[4]).exists());
     }
 }
+
+fn has_gpu() -> bool {
+    mobivis_gpu::test_gpu().is_some()
+}
+
+/// `render ar` over a flat grey photograph: far from the object the photo
+/// is untouched, the object covers the middle, and the ground under it is
+/// darkened (its AO and shadow); bad input exits 2.
+#[test]
+fn render_ar_composites_the_object_and_its_ground_shadow() {
+    let dir = scratch("ar");
+    let model = dir.join("box.obj");
+    box_on_floor_only_box(&model);
+    let env = dir.join("pano.exr");
+    panorama(&env);
+    let photo = dir.join("photo.png");
+    let (w, h) = (160u32, 120u32);
+    mobivis_io::write_png(&photo, w, h, &vec![128u8; (w * h * 4) as usize]).unwrap();
+    let out = dir.join("ar.png");
+    let args = [
+        "render",
+        "ar",
+        "--background",
+        photo.to_str().unwrap(),
+        "--env",
+        env.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--place",
+        "0,-1,-3",
+        "--scale",
+        "0.8",
+        "--rays",
+        "64",
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    if !has_gpu() {
+        eprintln!("skipped: no GPU adapter");
+        return;
+    }
+    let res = mobivis(&args);
+    assert!(res.status.success(), "{}", stderr(&res));
+    let img = image::open(&out).unwrap().to_rgba8();
+    // The top corner sees sky over the photo: untouched.
+    assert!(img.get_pixel(2, 2).0[..3].iter().all(|&c| c.abs_diff(128) <= 1), "{:?}", img.get_pixel(2, 2));
+    // The box stands at the centre bottom; its middle is rendered.
+    let centre = img.get_pixel(w / 2, h * 58 / 100).0;
+    assert!(centre[..3].iter().any(|&c| c.abs_diff(128) > 8), "{centre:?}");
+    // The ground right in front of the box's base is darker than far away.
+    let mut darkest = 255u8;
+    for y in h * 70 / 100..h {
+        for x in w * 40 / 100..w * 60 / 100 {
+            let p = img.get_pixel(x, y).0;
+            if p[..3].iter().all(|&c| c < 128) {
+                darkest = darkest.min(p[1]);
+            }
+        }
+    }
+    let far = img.get_pixel(2, h - 2).0[1];
+    assert!(darkest < 120 && far >= 124, "ground under the box {darkest}, far {far}");
+    for bad_args in [
+        vec![
+            "render",
+            "ar",
+            "--background",
+            "missing.png",
+            "--env",
+            env.to_str().unwrap(),
+            "--model",
+            model.to_str().unwrap(),
+            "-o",
+            "a.png",
+        ],
+        vec![
+            "render",
+            "ar",
+            "--background",
+            photo.to_str().unwrap(),
+            "--env",
+            env.to_str().unwrap(),
+            "--model",
+            model.to_str().unwrap(),
+            "--place",
+            "0,1,-3",
+            "-o",
+            "b.png",
+        ],
+    ] {
+        let res = mobivis(&bad_args);
+        assert_eq!(res.status.code(), Some(2), "{bad_args:?}: {}", stderr(&res));
+        assert!(!Path::new(bad_args[bad_args.len() - 1]).exists());
+    }
+}
+
+/// The 1-wide box of [`box_on_floor`] without the floor.
+fn box_on_floor_only_box(path: &Path) {
+    let c = [(-0.5, 0.0, -0.5), (0.5, 0.0, -0.5), (0.5, 0.0, 0.5), (-0.5, 0.0, 0.5)];
+    let mut s = String::new();
+    for (x, y, z) in c {
+        s += &format!("v {x} {y} {z}\n");
+    }
+    for (x, _, z) in c {
+        s += &format!("v {x} 1 {z}\n");
+    }
+    for f in ["1 2 6 5", "2 3 7 6", "3 4 8 7", "4 1 5 8", "5 6 7 8", "1 4 3 2"] {
+        s += &format!("f {f}\n");
+    }
+    std::fs::write(path, s).unwrap();
+}

@@ -126,6 +126,11 @@ pub struct CaptureOptions {
     pub response: ResponseMode,
     /// Refine orientations by feature matching.
     pub align: bool,
+    /// When features fail, align photometrically
+    /// ([`align::align_photometric`]): for scans of featureless sky; off by
+    /// default, since on a blank wall it can settle in a wrong minimum that
+    /// later frames then follow.
+    pub photometric: bool,
     /// Matcher parameters.
     pub align_options: AlignOptions,
     /// Codes within this distance of 0 or 255 get zero merge weight.
@@ -139,6 +144,7 @@ impl Default for CaptureOptions {
             height: 512,
             response: ResponseMode::Known(Response::Srgb),
             align: true,
+            photometric: false,
             align_options: AlignOptions::default(),
             clip: 4.0,
         }
@@ -415,8 +421,12 @@ fn align_one(
     }
     let (grey_view, mask) = grey_of_view(&view, f.width, f.height, exposure, response);
     let grey = grey_of_codes(f);
-    let found = align::align_frame(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options, j as u64)
-        .or_else(|| align::align_photometric(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options));
+    let found =
+        align::align_frame(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options, j as u64).or_else(|| {
+            opts.photometric
+                .then(|| align::align_photometric(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options))
+                .flatten()
+        });
     let Some(a) = found else {
         return (start, exposure, None);
     };

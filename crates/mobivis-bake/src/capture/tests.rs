@@ -162,7 +162,10 @@ fn featureless_frames_align_photometrically() {
     let opts =
         SynthOptions { width: 160, height: 120, imu_noise_deg: 2.0, noise_sigma: 0.001, ..SynthOptions::default() };
     let s = synth_capture(&env, &opts);
-    let r = capture_environment(&frames_of(&s), &CaptureOptions { width: 256, height: 128, ..Default::default() });
+    let r = capture_environment(
+        &frames_of(&s),
+        &CaptureOptions { width: 256, height: 128, photometric: true, ..Default::default() },
+    );
     let err = |q: &dyn Fn(usize) -> Quat| {
         s.iter().enumerate().map(|(i, f)| orientation_error_deg(f.true_orientation, q(i))).sum::<f32>() / s.len() as f32
     };

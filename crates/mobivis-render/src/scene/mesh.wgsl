@@ -24,7 +24,8 @@ struct MaterialU {
 @group(1) @binding(6) var t_sampler: sampler;
 // The mesh's lightmap (on UV1) and how it is encoded.
 @group(1) @binding(7) var t_lightmap: texture_2d<f32>;
-// x = 0 none, 1 RGBM, 2 linear (RGB9E5 / float); y = RGBM range
+// x = 0 none, 1 RGBM, 2 linear (RGB9E5 / float), 3 per-vertex AO in
+// uv1.x (no lightmap); y = RGBM range
 @group(1) @binding(8) var<uniform> mesh_lightmap: vec4<f32>;
 
 struct VIn {
@@ -87,7 +88,10 @@ fn surface_of(v: VOut, front: bool) -> Surface {
     s.occlusion = 1.0 + material.mr.w * (occ - 1.0);
     s.light = material.emissive.rgb * em;
     s.baked = 0.0;
-    if (mesh_lightmap.x > 0.5) {
+    if (mesh_lightmap.x > 2.5) {
+        // Baked per-vertex ambient access: occludes the image-based light.
+        s.occlusion *= clamp(v.uv1.x, 0.0, 1.0);
+    } else if (mesh_lightmap.x > 0.5) {
         // Static diffuse from the lightmap: irradiance E, reflected as diffuse / π · E.
         let t = textureSample(t_lightmap, t_sampler, v.uv1);
         let e = select(t.rgb * (t.a * mesh_lightmap.y), t.rgb, mesh_lightmap.x > 1.5);

@@ -260,6 +260,7 @@ pub struct SceneRenderer {
     irradiance: Sh9,
     ggx_mips: u32,
     has_env: bool,
+    background: bool,
     /// Triangles drawn per frame.
     pub triangles: u64,
 }
@@ -475,6 +476,38 @@ impl SceneRenderer {
         lightmaps: &[Option<Lightmap>],
         lightmap_format: LightmapFormat,
     ) -> Result<Self, GpuError> {
+        Self::build(gpu, scene, env, lightmaps, lightmap_format, &[])
+    }
+
+    /// [`Self::new`] with baked per-vertex ambient occlusion:
+    /// `vertex_ao[i][k]` (ambient access, 1 open) of vertex `k` of mesh `i`
+    /// multiplies the image-based light there (diffuse and specular, as a
+    /// glTF occlusion texture does); direct light is not occluded. Meshes
+    /// with a wrong count are drawn without AO. The access rides in the
+    /// vertex's UV1 slot, which such meshes then do not use.
+    pub fn with_vertex_ao(
+        gpu: &Gpu,
+        scene: &Scene,
+        env: Option<&SceneEnvironment>,
+        vertex_ao: &[Vec<f32>],
+    ) -> Result<Self, GpuError> {
+        Self::build(gpu, scene, env, &[], LightmapFormat::default(), vertex_ao)
+    }
+
+    /// Shows the environment behind the geometry (the default) or clears
+    /// to black, e.g. for compositing over a photograph.
+    pub fn set_background(&mut self, on: bool) {
+        self.background = on;
+    }
+
+    fn build(
+        gpu: &Gpu,
+        scene: &Scene,
+        env: Option<&SceneEnvironment>,
+        lightmaps: &[Option<Lightmap>],
+        lightmap_format: LightmapFormat,
+        vertex_ao: &[Vec<f32>],
+    ) -> Result<Self, GpuError> {
         let dev = &gpu.device;
         let frag = wgpu::ShaderStages::FRAGMENT;
         let both = wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT;
@@ -620,13 +653,17 @@ impl SceneRenderer {
             if m.indices.is_empty() {
                 continue;
             }
+            let ao = vertex_ao.get(i).filter(|a| a.len() == m.positions.len());
             let mut v = Vec::with_capacity(m.positions.len() * VERTEX_FLOATS);
             for k in 0..m.positions.len() {
                 let p = m.positions[k];
                 let n = m.normals.get(k).copied().unwrap_or(Vec3::Y);
                 let t = m.tangents.as_ref().and_then(|t| t.get(k).copied()).unwrap_or(glam::Vec4::ZERO);
                 let uv = m.uv0.as_ref().and_then(|u| u.get(k).copied()).unwrap_or(glam::Vec2::ZERO);
-                let uv1 = m.uv1.as_ref().and_then(|u| u.get(k).copied()).unwrap_or(glam::Vec2::ZERO);
+                let uv1 = match ao {
+                    Some(a) => glam::Vec2::new(a[k], 0.0),
+                    None => m.uv1.as_ref().and_then(|u| u.get(k).copied()).unwrap_or(glam::Vec2::ZERO),
+                };
                 v.extend([p.x, p.y, p.z, n.x, n.y, n.z, t.x, t.y, t.z, t.w, uv.x, uv.y, uv1.x, uv1.y]);
             }
             let vertices =
@@ -640,7 +677,7 @@ impl SceneRenderer {
             triangles += m.indices.len() as u64 / 3;
             let material = m.material.filter(|&k| k < materials.len()).unwrap_or(materials.len() - 1);
             // The mesh's lightmap, where it has one and UV1 to read it with.
-            let lm = lightmaps.get(i).and_then(|l| l.as_ref()).filter(|_| m.uv1.is_some());
+            let lm = lightmaps.get(i).and_then(|l| l.as_ref()).filter(|_| m.uv1.is_some() && ao.is_none());
             let (lm_view, mode) = match lm {
                 Some(l) => (
                     upload_lightmap(gpu, l, lightmap_format, &format!("scene mesh {i} lightmap"))?,
@@ -649,7 +686,7 @@ impl SceneRenderer {
                         LightmapFormat::Rgb9e5 => 2.0,
                     },
                 ),
-                None => (no_lightmap.clone(), 0.0),
+                None => (no_lightmap.clone(), if ao.is_some() { 3.0 } else { 0.0 }),
             };
             let lu = buffer(
                 gpu,
@@ -697,6 +734,7 @@ impl SceneRenderer {
             irradiance,
             ggx_mips,
             has_env: env.is_some(),
+            background: true,
             triangles,
         })
     }
@@ -949,7 +987,7 @@ impl SceneRenderer {
             ToneMap::Neutral => 1.0,
             ToneMap::None => 2.0,
         };
-        u.extend([self.ggx_mips as f32, tm, self.has_env as u32 as f32, 0.0]);
+        u.extend([self.ggx_mips as f32, tm, self.has_env as u32 as f32, (!self.background) as u32 as f32]);
         for c in &self.irradiance.coeffs {
             u.extend([c[0], c[1], c[2], 0.0]);
         }

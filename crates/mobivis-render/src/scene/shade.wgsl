@@ -190,7 +190,8 @@ fn view_pos_hw(p: vec2<f32>, d: f32) -> vec3<f32> {
 }
 
 fn background(p: vec2<f32>) -> vec3<f32> {
-    if (frame.params.z > 0.5) {
+    // params.w: 1 = clear to black (compositing over a photograph).
+    if (frame.params.z > 0.5 && frame.params.w < 0.5) {
         return textureSampleLevel(env_ggx, env_sampler, view_ray_world(p), 0.0).rgb;
     }
     return vec3<f32>(0.0);

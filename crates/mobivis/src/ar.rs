@@ -1,0 +1,225 @@
+//! `mobivis render ar`: a virtual object lit by a captured environment,
+//! composited over a photograph with differential rendering.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::Args;
+use glam::{Vec2, Vec3};
+use mobivis_bake::ao_bake::{AoBakeOptions, GroundAo, ground_shadow, vertex_ao};
+use mobivis_bake::bvh::Bvh;
+use mobivis_data::{Cubemap, Scene};
+use mobivis_gpu::Gpu;
+use mobivis_render::scene::{SceneEnvironment, SceneFrame, SceneRenderer, SceneView, ShadingPath, ToneMap};
+
+use crate::errors::bad;
+use crate::view::parse_list;
+
+/// `mobivis render ar`.
+#[derive(Debug, Args)]
+pub(crate) struct RenderArArgs {
+    /// The camera image to composite over (PNG or JPEG); the output has its size.
+    #[arg(long, value_name = "PHOTO")]
+    pub(crate) background: PathBuf,
+    /// The light: a captured equirectangular .exr / .hdr (`mobivis capture`) or a `mobivis bake env` folder.
+    #[arg(long, value_name = "ENV_OR_BAKED_DIR")]
+    pub(crate) env: PathBuf,
+    /// The virtual object (glTF, OBJ, PLY, OFF, Bézier teapot).
+    #[arg(long)]
+    pub(crate) model: PathBuf,
+    /// A `mobivis bake ao --per-vertex` folder for this model (else AO is traced now with --rays rays).
+    #[arg(long, value_name = "BAKED_AO")]
+    pub(crate) ao: Option<PathBuf>,
+    /// Horizontal field of view of the photograph's camera, degrees.
+    #[arg(long, default_value_t = 60.0)]
+    pub(crate) camera_fov: f32,
+    /// Where the object's base (the centre of its footprint) stands, in the camera frame (camera at the origin
+    /// looking down −Z, +Y up); the ground plane is y = Y.
+    #[arg(long, default_value = "0,-1,-3", allow_hyphen_values = true)]
+    pub(crate) place: String,
+    /// The object's largest side, in the same units.
+    #[arg(long, default_value_t = 1.0)]
+    pub(crate) scale: f32,
+    /// Exposure of the photograph relative to the environment's radiance.
+    #[arg(long, default_value_t = 1.0)]
+    pub(crate) exposure: f32,
+    /// Rays per vertex of AO traced now (without --ao) and per ground texel.
+    #[arg(long, default_value_t = 128)]
+    pub(crate) rays: u32,
+    /// Output PNG.
+    #[arg(short, long)]
+    pub(crate) output: PathBuf,
+}
+
+/// The image-based light of an environment file or bake folder, and its
+/// radiance cube (for the ground's shadow).
+pub(crate) fn ar_environment(path: &Path) -> Result<(SceneEnvironment, Cubemap)> {
+    if path.is_dir() {
+        let env = crate::scene::load_environment(path)?;
+        let radiance = env.ggx.level_cube(0);
+        return Ok((env, radiance));
+    }
+    let img = mobivis_io::read_env_image(path, &mobivis_io::ReadOptions::default())?;
+    if img.width() != 2 * img.height() {
+        return Err(bad(format!(
+            "{}: a {}×{} image is not an equirectangular map (2:1)",
+            path.display(),
+            img.width(),
+            img.height()
+        )));
+    }
+    use mobivis_bake::env as cpu;
+    let cube = cpu::build_mips(&cpu::equirect_to_cubemap(&img, 64));
+    let env = SceneEnvironment {
+        sh9: cpu::project_sh9(&cube),
+        ggx: cpu::ggx_prefilter(&cube, 64, 5, 128),
+        dfg: (64, cpu::dfg_lut(64, 128)),
+    };
+    Ok((env, cube.level_cube(0)))
+}
+
+/// Per-vertex AO of a `bake ao --per-vertex` folder, checked against the scene.
+fn read_vertex_ao(dir: &Path, scene: &Scene) -> Result<Vec<Vec<f32>>> {
+    let manifest_path = dir.join("manifest.json");
+    let text = std::fs::read(&manifest_path).map_err(|e| bad(format!("{}: {e}", manifest_path.display())))?;
+    let m: serde_json::Value =
+        serde_json::from_slice(&text).map_err(|e| bad(format!("{}: not an AO bake: {e}", manifest_path.display())))?;
+    if m["mode"] != "per-vertex" {
+        return Err(bad(format!("{}: not a per-vertex AO bake (mode {})", manifest_path.display(), m["mode"])));
+    }
+    let bin = dir.join("vertex_ao.bin");
+    let bytes = std::fs::read(&bin).map_err(|e| bad(format!("{}: {e}", bin.display())))?;
+    let want: usize = scene.meshes.iter().map(|x| x.positions.len()).sum();
+    if bytes.len() != 4 * want {
+        return Err(bad(format!(
+            "{}: holds {} values but the model has {want} vertices (baked for another model?)",
+            bin.display(),
+            bytes.len() / 4
+        )));
+    }
+    let all: Vec<f32> =
+        bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]).clamp(0.0, 1.0)).collect();
+    let mut out = Vec::new();
+    let mut at = 0;
+    for mesh in &scene.meshes {
+        out.push(all[at..at + mesh.positions.len()].to_vec());
+        at += mesh.positions.len();
+    }
+    Ok(out)
+}
+
+/// Everything a frame of the AR composite needs.
+pub(crate) struct ArScene {
+    pub(crate) renderer: SceneRenderer,
+    pub(crate) view: SceneView,
+    pub(crate) bvh: Bvh,
+    pub(crate) ground: GroundAo,
+}
+
+/// Where the object goes and how the frame is set up.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Placement {
+    /// The object's base in the camera frame.
+    pub(crate) place: Vec3,
+    /// Its largest side.
+    pub(crate) size: f32,
+    /// The camera's vertical field of view, degrees.
+    pub(crate) fov_y_deg: f32,
+    /// Rays per vertex (AO traced now) and per ground texel.
+    pub(crate) rays: u32,
+}
+
+/// Prepares the composite: the placed object with its AO on the GPU, its
+/// BVH (coverage mask), and the ground's differential factor.
+pub(crate) fn prepare_ar(
+    gpu: &Gpu,
+    mut scene: Scene,
+    env: &SceneEnvironment,
+    radiance: &Cubemap,
+    ao: Option<Vec<Vec<f32>>>,
+    at: &Placement,
+) -> Result<ArScene> {
+    let Placement { place, size, fov_y_deg, rays } = *at;
+    mobivis_bake::ar::place_scene(&mut scene, place, size);
+    let ao = match ao {
+        Some(a) => a,
+        None => vertex_ao(&scene, &AoBakeOptions { rays, ..Default::default() }),
+    };
+    let mut renderer = SceneRenderer::with_vertex_ao(gpu, &scene, Some(env), &ao)?;
+    renderer.set_background(false);
+    let b = scene.bounds();
+    let half = 1.5 * (b.max.x - b.min.x).max(b.max.z - b.min.z);
+    let c = Vec2::new(0.5 * (b.min.x + b.max.x), 0.5 * (b.min.z + b.max.z));
+    let ground = ground_shadow(&scene, radiance, 128, place.y, c - Vec2::splat(half), c + Vec2::splat(half), rays);
+    let view = SceneView { eye: Vec3::ZERO, target: Vec3::NEG_Z, up: Vec3::Y, fov_y_deg, near: 0.01, far: 1000.0 };
+    Ok(ArScene { renderer, view, bvh: mobivis_bake::lightmap::scene_bvh(&scene), ground })
+}
+
+impl ArScene {
+    /// The composite of `rendered` over `photo` ([`mobivis_bake::ar::composite`]).
+    pub(crate) fn composite(&self, photo: &[u8], rendered: &[u8], w: u32, h: u32) -> Vec<u8> {
+        let vp = self.view.projection(w as f32 / h as f32) * self.view.view_matrix();
+        mobivis_bake::ar::composite(photo, rendered, w, h, vp.inverse(), &self.bvh, &self.ground)
+    }
+}
+
+/// Runs `mobivis render ar`.
+pub(crate) fn run(a: &RenderArArgs) -> Result<()> {
+    if a.output.extension().is_none_or(|e| !e.eq_ignore_ascii_case("png")) {
+        return Err(bad(format!("{}: the output must be a .png file", a.output.display())));
+    }
+    if !(10.0..=170.0).contains(&a.camera_fov) {
+        return Err(bad(format!("--camera-fov {}: expected 10 to 170 degrees", a.camera_fov)));
+    }
+    if !(a.scale.is_finite() && a.scale > 0.0 && a.exposure.is_finite() && a.exposure > 0.0) {
+        return Err(bad("--scale and --exposure must be positive"));
+    }
+    if !(1..=65_536).contains(&a.rays) {
+        return Err(bad(format!("--rays {}: expected 1 to 65536", a.rays)));
+    }
+    let p = parse_list("--place", &a.place, 3, 3)?;
+    let place = Vec3::new(p[0], p[1], p[2]);
+    if place.y >= 0.0 || place.z >= 0.0 {
+        return Err(bad(format!(
+            "--place {}: the object must stand below the camera (Y < 0) and in front of it (Z < 0)",
+            a.place
+        )));
+    }
+    let photo = image::open(&a.background)
+        .map_err(|e| bad(format!("{}: cannot read the photograph: {e}", a.background.display())))?
+        .to_rgba8();
+    let (w, h) = photo.dimensions();
+    if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
+        return Err(bad(format!("{}: a {w}×{h} photograph is not 16 to 8192 pixels per side", a.background.display())));
+    }
+    let (env, radiance) = ar_environment(&a.env)?;
+    let model = a.model.to_string_lossy().into_owned();
+    let scene = crate::scene::load_model_file(&model, 16, "auto")?;
+    let ao = match &a.ao {
+        Some(dir) => Some(read_vertex_ao(dir, &scene)?),
+        None => None,
+    };
+    let gpu = Gpu::from_env()?;
+    let t_prep = Instant::now();
+    let fov_y = 2.0 * ((a.camera_fov.to_radians() * 0.5).tan() * h as f32 / w as f32).atan().to_degrees();
+    let at = Placement { place, size: a.scale, fov_y_deg: fov_y, rays: a.rays };
+    let ar = prepare_ar(&gpu, scene, &env, &radiance, ao, &at)?;
+    let prep_s = t_prep.elapsed().as_secs_f64();
+    let pipes = ar.renderer.pipelines(&gpu, ShadingPath::Forward)?;
+    let frame = SceneFrame { view: ar.view, lights: &[], points: &[], tonemap: ToneMap::None, exposure: a.exposure };
+    let t = Instant::now();
+    let rendered = ar.renderer.render(&gpu, &pipes, &frame, w, h)?;
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    let out = ar.composite(photo.as_raw(), &rendered, w, h);
+    mobivis_io::write_png(&a.output, w, h, &out)?;
+    println!(
+        "{}: {} triangles over {} ({w}×{h}) lit by {}: frame {ms:.1} ms, prepare (AO, ground shadow) {prep_s:.2} s; wrote {}",
+        a.model.display(),
+        ar.renderer.triangles,
+        a.background.display(),
+        a.env.display(),
+        a.output.display()
+    );
+    Ok(())
+}
