@@ -273,9 +273,75 @@ pub fn inside_corner() -> crate::mesh::Scene {
     }
 }
 
+/// A cup (the seed's "reflective cup" stand-in): a lathed profile — outer
+/// wall, rounded rim, inner wall, bottom — `around` segments around and
+/// about `profile` points up the profile, `2 · around · (profile − 1)`
+/// triangles (160 × 81 gives the seed's ≈ 25.6K). Height 1, radius 0.4,
+/// standing on y = 0, smooth normals; a glossy white glaze.
+pub fn cup(around: u32, profile: u32) -> crate::mesh::Scene {
+    use crate::mesh::{Material, Mesh, Scene};
+    let around = around.max(3);
+    let k = profile.max(8) as usize;
+    // The profile (radius, height) from the outer bottom edge over the rim
+    // to the inner centre of the bottom.
+    let mut prof: Vec<(f32, f32)> = Vec::with_capacity(k);
+    let (r_out, r_in, wall, h) = (0.4f32, 0.36f32, 0.04f32, 1.0f32);
+    let quarter = k / 4;
+    for i in 0..quarter {
+        let t = i as f32 / quarter as f32;
+        prof.push((r_out * (0.8 + 0.2 * t), h * t)); // outer wall, widening
+    }
+    for i in 0..quarter {
+        let a = std::f32::consts::PI * i as f32 / quarter as f32;
+        prof.push((r_out - 0.5 * wall * (1.0 - a.cos()), h + 0.5 * wall * a.sin())); // rim
+    }
+    for i in 0..quarter {
+        let t = i as f32 / quarter as f32;
+        prof.push((r_in * (1.0 - 0.2 * t), h - (h - wall) * t)); // inner wall
+    }
+    let rest = k - prof.len();
+    for i in 0..rest {
+        let t = (i + 1) as f32 / rest as f32;
+        prof.push((r_in * 0.8 * (1.0 - t), wall)); // inner bottom
+    }
+    let mut positions = Vec::with_capacity(prof.len() * around as usize);
+    for &(r, y) in &prof {
+        for j in 0..around {
+            let a = std::f32::consts::TAU * j as f32 / around as f32;
+            positions.push(Vec3::new(r * a.cos(), y, r * a.sin()));
+        }
+    }
+    let mut indices = Vec::new();
+    for i in 0..prof.len() as u32 - 1 {
+        for j in 0..around {
+            let (a, b) = (i * around + j, i * around + (j + 1) % around);
+            let (c, d) = (a + around, b + around);
+            indices.extend_from_slice(&[a, c, b, b, c, d]);
+        }
+    }
+    let mut m = Mesh::new("cup", positions, indices);
+    m.generate_normals();
+    let glaze = Material {
+        name: "glaze".into(),
+        base_color: glam::Vec4::new(0.9, 0.9, 0.88, 1.0),
+        roughness: 0.15,
+        ..Material::default()
+    };
+    m.material = Some(0);
+    Scene { meshes: vec![m], materials: vec![glaze], ..Default::default() }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_cup_has_the_seeds_triangle_count() {
+        let c = cup(160, 81);
+        assert_eq!(c.triangle_count(), 2 * 160 * 80);
+        let b = c.bounds();
+        assert!((b.max.y - 1.02).abs() < 0.01 && b.min.y.abs() < 1e-6, "{b:?}");
+    }
 
     #[test]
     fn the_wavelet_is_vtks_formula() {

@@ -223,3 +223,129 @@ pub(crate) fn run(a: &RenderArArgs) -> Result<()> {
     );
     Ok(())
 }
+
+/// `mobivis bench ar`.
+#[derive(Debug, Args)]
+pub(crate) struct BenchArArgs {
+    /// Frame size WxH.
+    #[arg(long, default_value = "1280x720")]
+    pub(crate) size: String,
+    /// Timed frames per model.
+    #[arg(long, default_value_t = 10)]
+    pub(crate) frames: u32,
+    /// The light (a captured .exr / .hdr or a bake folder); default the procedural sky.
+    #[arg(long)]
+    pub(crate) env: Option<PathBuf>,
+    /// Rays per vertex of the AO bake.
+    #[arg(long, default_value_t = 64)]
+    pub(crate) rays: u32,
+    /// Frames of the capture timing (synth at 640×480 of the environment, then capture).
+    #[arg(long, default_value_t = 24)]
+    pub(crate) capture_frames: usize,
+    /// The bench JSON (DESIGN.md) to this file.
+    #[arg(long, value_name = "OUT.json")]
+    pub(crate) json: Option<PathBuf>,
+}
+
+/// Runs `mobivis bench ar`: the seed's table (cup ≈ 25.6K, teapot ≈ 15.7K,
+/// dragon ≈ 200K triangles) as frame times of the AR composite's GPU pass
+/// here, with the AO bake's time, and the capture's time per frame.
+pub(crate) fn run_bench(a: &BenchArArgs) -> Result<()> {
+    let (w, h) = crate::view::parse_size(&a.size)?;
+    if !(1..=10_000).contains(&a.frames) || !(1..=65_536).contains(&a.rays) || !(2..=1000).contains(&a.capture_frames) {
+        return Err(bad("--frames 1…10000, --rays 1…65536, --capture-frames 2…1000"));
+    }
+    let (env, radiance, pano) = match &a.env {
+        Some(p) => {
+            let (e, r) = ar_environment(p)?;
+            let pano = if p.is_dir() {
+                None
+            } else {
+                Some(mobivis_io::read_env_image(p, &mobivis_io::ReadOptions::default())?)
+            };
+            (e, r, pano)
+        }
+        None => {
+            let sky = mobivis_data::synthetic::sky(512);
+            let e = crate::scene::default_environment();
+            let r = e.ggx.level_cube(0);
+            (e, r, Some(sky))
+        }
+    };
+    let data = std::env::var_os("MOBIVIS_DATA").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("../shared/data"));
+    let mut models: Vec<(String, Scene)> = vec![("cup".into(), mobivis_data::synthetic::cup(160, 81))];
+    for (name, file) in [("teapot", "meshes/teapot.bez"), ("dragon", "meshes/dragon_vrip_res2.ply.gz")] {
+        let p = data.join(file);
+        if p.exists() {
+            models.push((name.into(), crate::scene::load_model_file(&p.to_string_lossy(), 16, "auto")?));
+        } else {
+            eprintln!("{name}: skipped ({} not found; set MOBIVIS_DATA)", p.display());
+        }
+    }
+    let gpu = Gpu::from_env()?;
+    let caps = gpu.capabilities();
+    let photo = vec![128u8; (w * h * 4) as usize];
+    let fov_y = 2.0 * ((60f32.to_radians() * 0.5).tan() * h as f32 / w as f32).atan().to_degrees();
+    let target = mobivis_gpu::OffscreenTarget::new(&gpu, w, h, "bench ar frame")?;
+    let mut runs = Vec::new();
+    println!(
+        "{:<8} {:>10} {:>9} {:>9} {:>10} {:>12}",
+        "model", "triangles", "ms p50", "fps", "bake AO s", "composite ms"
+    );
+    for (name, scene) in models {
+        let t = Instant::now();
+        let mut placed = scene.clone();
+        mobivis_bake::ar::place_scene(&mut placed, Vec3::new(0.0, -1.0, -3.0), 1.0);
+        let ao = vertex_ao(&placed, &AoBakeOptions { rays: a.rays, ..Default::default() });
+        let bake_s = t.elapsed().as_secs_f64();
+        let at = Placement { place: Vec3::new(0.0, -1.0, -3.0), size: 1.0, fov_y_deg: fov_y, rays: a.rays };
+        let ar = prepare_ar(&gpu, scene, &env, &radiance, Some(ao), &at)?;
+        let pipes = ar.renderer.pipelines(&gpu, ShadingPath::Forward)?;
+        let frame = SceneFrame { view: ar.view, lights: &[], points: &[], tonemap: ToneMap::None, exposure: 1.0 };
+        for _ in 0..2 {
+            ar.renderer.render_into(&gpu, &pipes, &frame, &target)?;
+            gpu.wait()?;
+        }
+        let mut ms = Vec::new();
+        for _ in 0..a.frames {
+            let t = Instant::now();
+            ar.renderer.render_into(&gpu, &pipes, &frame, &target)?;
+            gpu.wait()?;
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
+        ms.sort_by(f64::total_cmp);
+        let rendered = ar.renderer.render(&gpu, &pipes, &frame, w, h)?;
+        let t = Instant::now();
+        let _ = ar.composite(&photo, &rendered, w, h);
+        let composite_ms = t.elapsed().as_secs_f64() * 1e3;
+        let p50 = crate::bench::percentile(&ms, 0.5);
+        println!(
+            "{name:<8} {:>10} {p50:>9.1} {:>9.1} {bake_s:>10.2} {composite_ms:>12.0}",
+            ar.renderer.triangles,
+            1000.0 / p50
+        );
+        runs.push(serde_json::json!({"name": format!("mobivis/{name}"), "triangles": ar.renderer.triangles,
+            "ms_p50": p50, "ms_p95": crate::bench::percentile(&ms, 0.95), "fps": 1000.0 / p50, "frames": a.frames,
+            "bake_ao_s": bake_s, "ao_rays": a.rays, "composite_cpu_ms": composite_ms}));
+    }
+    if let Some(pano) = pano.filter(|p| p.width() == 2 * p.height()) {
+        use mobivis_bake::capture::synth::{SynthOptions, synth_capture};
+        let s = synth_capture(&pano, &SynthOptions { frames: Some(a.capture_frames), ..SynthOptions::default() });
+        let frames: Vec<_> = s.into_iter().map(|f| f.frame).collect();
+        let t = Instant::now();
+        let r = mobivis_bake::capture::capture_environment(&frames, &mobivis_bake::capture::CaptureOptions::default());
+        let ms = t.elapsed().as_secs_f64() * 1e3 / frames.len() as f64;
+        println!(
+            "capture: {} frames of 640×480 → 1024×512 in {ms:.0} ms per frame (coverage {:.0} %)",
+            frames.len(),
+            100.0 * r.coverage_fraction
+        );
+        runs.push(serde_json::json!({"name": "mobivis/capture", "ms_per_frame": ms, "frames": frames.len(),
+            "frame_size": [640, 480], "map_size": [1024, 512], "coverage": r.coverage_fraction}));
+    }
+    println!("seed (Kán et al. 2015, a 2015 phone): cup 25.6K 29 fps, teapot 15.7K 30 fps, dragon 229K 13 fps");
+    if let Some(p) = &a.json {
+        crate::bench::write_bench_json(p, "ar", caps, "cup, teapot, dragon", runs)?;
+    }
+    Ok(())
+}

@@ -116,6 +116,9 @@ enum BenchWhat {
     /// The render server on loopback: render + encode ms and KB per frame while dragging and when still,
     /// input-to-frame latency, and how many sessions each keep ≥ 10 fps.
     Remote(Box<serve::BenchRemoteArgs>),
+    /// The seed's AR table: frame times of the AR composite for a cup (25.6K), the teapot (15.7K) and the dragon
+    /// (200K triangles), AO bake times, and the capture's time per frame.
+    Ar(Box<ar::BenchArArgs>),
 }
 
 fn main() -> ExitCode {
@@ -139,6 +142,7 @@ fn main() -> ExitCode {
         Command::Bench { what: BenchWhat::Scene(a) } => scene::run_bench(&a),
         Command::Bench { what: BenchWhat::Ao(a) } => ao::run_bench(&a),
         Command::Bench { what: BenchWhat::Remote(a) } => serve::run_bench(&a),
+        Command::Bench { what: BenchWhat::Ar(a) } => ar::run_bench(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -324,3 +324,42 @@ fn box_on_floor_only_box(path: &Path) {
     }
     std::fs::write(path, s).unwrap();
 }
+
+/// `bench ar` writes the seed's table: a run per model with its frame time
+/// and triangle count, and the capture's time per frame.
+#[test]
+fn bench_ar_writes_a_run_per_model() {
+    if !has_gpu() {
+        eprintln!("skipped: no GPU adapter");
+        return;
+    }
+    let dir = scratch("bench");
+    let json = dir.join("ar.json");
+    let res = mobivis(&[
+        "bench",
+        "ar",
+        "--size",
+        "64x48",
+        "--frames",
+        "1",
+        "--rays",
+        "4",
+        "--capture-frames",
+        "4",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(res.status.success(), "{}", stderr(&res));
+    let doc = report(&json);
+    let runs = doc["runs"].as_array().unwrap();
+    let cup = runs.iter().find(|r| r["name"] == "mobivis/cup").expect("the cup always runs");
+    assert_eq!(cup["triangles"], 25_600);
+    assert!(cup["ms_p50"].as_f64().unwrap() > 0.0 && cup["bake_ao_s"].as_f64().unwrap() > 0.0);
+    let capture = runs.iter().find(|r| r["name"] == "mobivis/capture").expect("the capture runs");
+    assert!(capture["ms_per_frame"].as_f64().unwrap() > 0.0);
+    if data_dir().is_some() {
+        for name in ["mobivis/teapot", "mobivis/dragon"] {
+            assert!(runs.iter().any(|r| r["name"] == name), "{name} missing");
+        }
+    }
+}
