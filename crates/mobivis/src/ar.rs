@@ -9,7 +9,7 @@ use clap::Args;
 use glam::{Vec2, Vec3};
 use mobivis_bake::ao_bake::{AoBakeOptions, GroundAo, ground_shadow, vertex_ao};
 use mobivis_bake::bvh::Bvh;
-use mobivis_data::{Cubemap, Scene};
+use mobivis_data::{Cubemap, HdrImage, Scene};
 use mobivis_gpu::Gpu;
 use mobivis_render::scene::{SceneEnvironment, SceneFrame, SceneRenderer, SceneView, ShadingPath, ToneMap};
 
@@ -52,23 +52,15 @@ pub(crate) struct RenderArArgs {
     pub(crate) output: PathBuf,
 }
 
-/// The image-based light of an environment file or bake folder, and its
-/// radiance cube (for the ground's shadow).
-pub(crate) fn ar_environment(path: &Path) -> Result<(SceneEnvironment, Cubemap)> {
+/// The image-based light of an environment file or bake folder, its
+/// radiance cube (for the ground's shadow) and, for a file, the panorama.
+pub(crate) fn ar_environment(path: &Path) -> Result<(SceneEnvironment, Cubemap, Option<HdrImage>)> {
     if path.is_dir() {
         let env = crate::scene::load_environment(path)?;
         let radiance = env.ggx.level_cube(0);
-        return Ok((env, radiance));
+        return Ok((env, radiance, None));
     }
-    let img = mobivis_io::read_env_image(path, &mobivis_io::ReadOptions::default())?;
-    if img.width() != 2 * img.height() {
-        return Err(bad(format!(
-            "{}: a {}×{} image is not an equirectangular map (2:1)",
-            path.display(),
-            img.width(),
-            img.height()
-        )));
-    }
+    let img = crate::capture::read_panorama(path)?;
     use mobivis_bake::env as cpu;
     let cube = cpu::build_mips(&cpu::equirect_to_cubemap(&img, 64));
     let env = SceneEnvironment {
@@ -76,7 +68,7 @@ pub(crate) fn ar_environment(path: &Path) -> Result<(SceneEnvironment, Cubemap)>
         ggx: cpu::ggx_prefilter(&cube, 64, 5, 128),
         dfg: (64, cpu::dfg_lut(64, 128)),
     };
-    Ok((env, cube.level_cube(0)))
+    Ok((env, cube.level_cube(0), Some(img)))
 }
 
 /// Per-vertex AO of a `bake ao --per-vertex` folder, checked against the scene.
@@ -193,7 +185,7 @@ pub(crate) fn run(a: &RenderArArgs) -> Result<()> {
     if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
         return Err(bad(format!("{}: a {w}×{h} photograph is not 16 to 8192 pixels per side", a.background.display())));
     }
-    let (env, radiance) = ar_environment(&a.env)?;
+    let (env, radiance, _) = ar_environment(&a.env)?;
     let model = a.model.to_string_lossy().into_owned();
     let scene = crate::scene::load_model_file(&model, 16, "auto")?;
     let ao = match &a.ao {
@@ -256,15 +248,7 @@ pub(crate) fn run_bench(a: &BenchArArgs) -> Result<()> {
         return Err(bad("--frames 1…10000, --rays 1…65536, --capture-frames 2…1000"));
     }
     let (env, radiance, pano) = match &a.env {
-        Some(p) => {
-            let (e, r) = ar_environment(p)?;
-            let pano = if p.is_dir() {
-                None
-            } else {
-                Some(mobivis_io::read_env_image(p, &mobivis_io::ReadOptions::default())?)
-            };
-            (e, r, pano)
-        }
+        Some(p) => ar_environment(p)?,
         None => {
             let sky = mobivis_data::synthetic::sky(512);
             let e = crate::scene::default_environment();
@@ -328,7 +312,7 @@ pub(crate) fn run_bench(a: &BenchArArgs) -> Result<()> {
             "ms_p50": p50, "ms_p95": crate::bench::percentile(&ms, 0.95), "fps": 1000.0 / p50, "frames": a.frames,
             "bake_ao_s": bake_s, "ao_rays": a.rays, "composite_cpu_ms": composite_ms}));
     }
-    if let Some(pano) = pano.filter(|p| p.width() == 2 * p.height()) {
+    if let Some(pano) = pano {
         use mobivis_bake::capture::synth::{SynthOptions, synth_capture};
         let s = synth_capture(&pano, &SynthOptions { frames: Some(a.capture_frames), ..SynthOptions::default() });
         let frames: Vec<_> = s.into_iter().map(|f| f.frame).collect();

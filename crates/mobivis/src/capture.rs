@@ -124,7 +124,8 @@ pub(crate) fn run(a: &CaptureArgs) -> Result<()> {
     }
 }
 
-fn read_panorama(path: &Path) -> Result<HdrImage> {
+/// An equirectangular HDR panorama (.hdr / .exr), checked to be 2:1.
+pub(crate) fn read_panorama(path: &Path) -> Result<HdrImage> {
     let img = mobivis_io::read_env_image(path, &ReadOptions::default())?;
     if img.width() != 2 * img.height() {
         return Err(bad(format!(

@@ -161,19 +161,27 @@ fn bad_manifests_exit_2_naming_the_frame() {
     }
 }
 
-/// A 2 × 2 floor with a 1-wide box standing in the middle, as OBJ.
-fn box_on_floor(path: &Path) {
-    let mut s = String::from("v -2 0 -2\nv 2 0 -2\nv 2 0 2\nv -2 0 2\nf 1 3 2\nf 1 4 3\n");
+/// The box's faces (outward): four sides, the top, the bottom.
+const FACES: [&str; 6] = ["1 2 6 5", "2 3 7 6", "3 4 8 7", "4 1 5 8", "5 6 7 8", "1 4 3 2"];
+
+/// A 1-wide, 1-high box standing at the origin, closed, or open at the
+/// bottom on a 4 × 4 floor when `floor`, as OBJ.
+fn box_obj(path: &Path, floor: bool) {
     let c = [(-0.5, 0.0, -0.5), (0.5, 0.0, -0.5), (0.5, 0.0, 0.5), (-0.5, 0.0, 0.5)];
+    let mut s = String::new();
     for (x, y, z) in c {
         s += &format!("v {x} {y} {z}\n");
     }
     for (x, _, z) in c {
         s += &format!("v {x} 1 {z}\n");
     }
-    // Box faces (outward), vertices 5..12.
-    for f in ["5 6 10 9", "6 7 11 10", "7 8 12 11", "8 5 9 12", "9 10 11 12"] {
+    // Open at the bottom when it stands on the floor.
+    let faces: &[&str] = if floor { &FACES[..5] } else { &FACES };
+    for f in faces {
         s += &format!("f {f}\n");
+    }
+    if floor {
+        s += "v -2 0 -2\nv 2 0 -2\nv 2 0 2\nv -2 0 2\nf 9 11 10\nf 9 12 11\n";
     }
     std::fs::write(path, s).unwrap();
 }
@@ -182,7 +190,7 @@ fn box_on_floor(path: &Path) {
 fn bake_ao_writes_vertex_and_ground_ao_and_refuses_bad_input() {
     let dir = scratch("ao");
     let model = dir.join("box.obj");
-    box_on_floor(&model);
+    box_obj(&model, true);
     let out = dir.join("ao");
     let res =
         mobivis(&["bake", "ao", model.to_str().unwrap(), "-o", out.to_str().unwrap(), "--rays", "256", "--ground"]);
@@ -226,7 +234,7 @@ fn has_gpu() -> bool {
 fn render_ar_composites_the_object_and_its_ground_shadow() {
     let dir = scratch("ar");
     let model = dir.join("box.obj");
-    box_on_floor_only_box(&model);
+    box_obj(&model, false);
     let env = dir.join("pano.exr");
     panorama(&env);
     let photo = dir.join("photo.png");
@@ -307,22 +315,6 @@ fn render_ar_composites_the_object_and_its_ground_shadow() {
         assert_eq!(res.status.code(), Some(2), "{bad_args:?}: {}", stderr(&res));
         assert!(!Path::new(bad_args[bad_args.len() - 1]).exists());
     }
-}
-
-/// The 1-wide box of [`box_on_floor`] without the floor.
-fn box_on_floor_only_box(path: &Path) {
-    let c = [(-0.5, 0.0, -0.5), (0.5, 0.0, -0.5), (0.5, 0.0, 0.5), (-0.5, 0.0, 0.5)];
-    let mut s = String::new();
-    for (x, y, z) in c {
-        s += &format!("v {x} {y} {z}\n");
-    }
-    for (x, _, z) in c {
-        s += &format!("v {x} 1 {z}\n");
-    }
-    for f in ["1 2 6 5", "2 3 7 6", "3 4 8 7", "4 1 5 8", "5 6 7 8", "1 4 3 2"] {
-        s += &format!("f {f}\n");
-    }
-    std::fs::write(path, s).unwrap();
 }
 
 /// `bench ar` writes the seed's table: a run per model with its frame time

@@ -273,22 +273,44 @@ pub fn align_frame(
     if let Some(a) = align_at_scale(frame, view, view_mask, pinhole, opts, seed) {
         return Some(a);
     }
-    let (mut f, mut v, mut m, mut p) = (frame.clone(), view.clone(), view_mask.to_vec(), *pinhole);
+    let mut level = Level { frame: frame.clone(), view: view.clone(), mask: view_mask.to_vec(), pinhole: *pinhole };
     for _ in 0..2 {
-        let (w, h) = f.dimensions();
-        if w < 4 * PATCH_MARGIN || h < 4 * PATCH_MARGIN {
-            return None;
-        }
-        (f, v, m) = (half(&f), half(&v), half_mask(&m, w, h));
-        // Pixel centres: u' + ½ = (u + ½) / 2.
-        p = Pinhole { fx: p.fx * 0.5, fy: p.fy * 0.5, cx: p.cx * 0.5, cy: p.cy * 0.5 };
-        if let Some(a) = align_at_scale(&f, &v, &m, &p, opts, seed) {
+        level = level.half(4 * PATCH_MARGIN)?;
+        let Level { frame: f, view: v, mask: m, pinhole: p } = &level;
+        if let Some(a) = align_at_scale(f, v, m, p, opts, seed) {
             // Residuals in full-resolution pixels.
             let scale = pinhole.fx / p.fx;
             return Some(Alignment { residual_px: a.residual_px * scale, ..a });
         }
     }
     None
+}
+
+/// A frame, its rendered view, the view's usable mask and the intrinsics
+/// at one resolution.
+struct Level {
+    frame: GrayImage,
+    view: GrayImage,
+    mask: Vec<bool>,
+    pinhole: Pinhole,
+}
+
+impl Level {
+    /// The level at half the resolution (box filter; pixel centres:
+    /// `u' + ½ = (u + ½) / 2`), or `None` when a side is below `min`.
+    fn half(&self, min: u32) -> Option<Level> {
+        let (w, h) = self.frame.dimensions();
+        if w < min || h < min {
+            return None;
+        }
+        let p = self.pinhole;
+        Some(Level {
+            frame: half(&self.frame),
+            view: half(&self.view),
+            mask: half_mask(&self.mask, w, h),
+            pinhole: Pinhole { fx: p.fx * 0.5, fy: p.fy * 0.5, cx: p.cx * 0.5, cy: p.cy * 0.5 },
+        })
+    }
 }
 
 /// 2 × 2 box downsampling (odd edges dropped).
@@ -394,15 +416,11 @@ pub fn align_photometric(
     pinhole: &Pinhole,
     opts: &AlignOptions,
 ) -> Option<Alignment> {
-    let (mut f, mut v, mut m, mut p) = (frame.clone(), view.clone(), view_mask.to_vec(), *pinhole);
+    let mut level = Level { frame: frame.clone(), view: view.clone(), mask: view_mask.to_vec(), pinhole: *pinhole };
     for _ in 0..2 {
-        let (w, h) = f.dimensions();
-        if w < 16 || h < 16 {
-            return None;
-        }
-        (f, v, m) = (half(&f), half(&v), half_mask(&m, w, h));
-        p = Pinhole { fx: p.fx * 0.5, fy: p.fy * 0.5, cx: p.cx * 0.5, cy: p.cy * 0.5 };
+        level = level.half(16)?;
     }
+    let Level { frame: f, view: v, mask: m, pinhole: p } = level;
     let (w, h) = v.dimensions();
     let samples: Vec<(Vec3, f32)> = f
         .enumerate_pixels()

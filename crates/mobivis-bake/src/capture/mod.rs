@@ -42,7 +42,7 @@ pub mod synth;
 use glam::{Quat, Vec3};
 use mobivis_data::HdrImage;
 use mobivis_data::capture::{FrameCamera, Pinhole, Response, code_weight, luminance};
-use mobivis_data::env::{equirect_direction, equirect_uv};
+use mobivis_data::env::equirect_direction;
 use rayon::prelude::*;
 
 use imageproc::image::GrayImage;
@@ -873,9 +873,7 @@ pub fn resample_equirect(img: &HdrImage, w: u32, h: u32) -> HdrImage {
                     let u = (x as f32 + (i as f32 + 0.5) / k as f32) / w as f32;
                     let v = (y as f32 + (j as f32 + 0.5) / k as f32) / h as f32;
                     let s = f64::from((v * std::f32::consts::PI).sin());
-                    let d = equirect_direction(u, v);
-                    let (uu, vv) = equirect_uv(d);
-                    let c = crate::env::equirect_sample(img, uu, vv);
+                    let c = crate::env::equirect_sample(img, u, v);
                     for q in 0..3 {
                         acc[q] += s * f64::from(c[q]);
                     }
