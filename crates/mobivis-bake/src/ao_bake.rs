@@ -268,6 +268,84 @@ mod tests {
         }
     }
 
+    /// A mesh without UV1 gets one (uvunwrap): inside [0, 1]², no texel
+    /// centre under two triangles, the triangles unchanged; and the AO baked
+    /// on it is the closed form at every texel of a plane under a sphere
+    /// (neither mesh has UV1): `1 − cos θ · (r/D)²` for the sphere's centre
+    /// at distance `D`, angle `θ` from the normal.
+    #[test]
+    fn generated_uv1_bakes_the_closed_form() {
+        let n = 12;
+        let mut pos = Vec::new();
+        for j in 0..=n {
+            for i in 0..=n {
+                pos.push(Vec3::new(-4.0 + 8.0 * i as f32 / n as f32, 0.0, -4.0 + 8.0 * j as f32 / n as f32));
+            }
+        }
+        let mut idx = Vec::new();
+        for j in 0..n {
+            for i in 0..n {
+                let a = j * (n + 1) + i;
+                idx.extend_from_slice(&[a, a + n + 1, a + 1, a + 1, a + n + 1, a + n + 2]);
+            }
+        }
+        let mut plane = Mesh::new("plane", pos, idx);
+        plane.normals = vec![Vec3::Y; plane.positions.len()];
+        let (c, r) = (Vec3::new(0.5, 2.5, -0.3), 1.0);
+        let s = scene(vec![plane, sphere(c, r, 24)]);
+        let size = 64;
+        let (u, generated) = crate::lightmap::with_generated_uv1(&s, size).unwrap().unwrap();
+        assert_eq!(generated, vec![true, true]);
+        for (m, orig) in u.meshes.iter().zip(&s.meshes) {
+            let uv = m.uv1.as_ref().unwrap();
+            assert!(uv.iter().all(|t| (0.0..=1.0).contains(&t.x) && (0.0..=1.0).contains(&t.y)), "{}", m.name);
+            assert_eq!(m.indices.len(), orig.indices.len());
+            for (t, o) in m.indices.chunks_exact(3).zip(orig.indices.chunks_exact(3)) {
+                for k in 0..3 {
+                    assert_eq!(
+                        m.positions[t[k] as usize], orig.positions[o[k] as usize],
+                        "{}: triangle changed",
+                        m.name
+                    );
+                }
+            }
+            // No texel centre strictly inside two triangles.
+            let mut hits = vec![0u8; (size * size) as usize];
+            for t in m.indices.chunks_exact(3) {
+                let q = [0, 1, 2].map(|k| uv[t[k] as usize] * size as f32);
+                let area = (q[1] - q[0]).perp_dot(q[2] - q[0]);
+                for y in 0..size {
+                    for x in 0..size {
+                        let p = glam::Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                        let w = [
+                            (q[1] - p).perp_dot(q[2] - p),
+                            (q[2] - p).perp_dot(q[0] - p),
+                            (q[0] - p).perp_dot(q[1] - p),
+                        ]
+                        .map(|v| v / area);
+                        if area.abs() > 1e-9 && w.iter().all(|&v| v > 1e-3) {
+                            hits[(y * size + x) as usize] += 1;
+                        }
+                    }
+                }
+            }
+            assert!(hits.iter().all(|&h| h <= 1), "{}: charts overlap", m.name);
+        }
+        let maps = lightmap_ao(&u, size, &AoBakeOptions { rays: 1024, ..Default::default() });
+        let surface = crate::lightmap::uv1_surface(&u.meshes[0], size).unwrap();
+        let mut errs = Vec::new();
+        for (texel, s) in surface.iter().enumerate() {
+            let Some((p, _)) = s else { continue };
+            let v = c - *p;
+            let want = 1.0 - (v.y / v.length()) * (r / v.length()).powi(2);
+            errs.push((maps[0].as_ref().unwrap()[texel] - want).abs());
+        }
+        let mean = errs.iter().sum::<f32>() / errs.len() as f32;
+        let max = errs.iter().copied().fold(0.0, f32::max);
+        eprintln!("generated UV1: {} texels, AO error mean {mean:.4} max {max:.4}", errs.len());
+        assert!(errs.len() > 1000 && mean < 0.01 && max < 0.06, "{} texels: mean {mean} max {max}", errs.len());
+    }
+
     /// An open plane is not occluded at all; the inside corner of a box
     /// (floor point where two walls meet) keeps a quarter, one wall half.
     #[test]

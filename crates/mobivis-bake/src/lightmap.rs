@@ -152,6 +152,62 @@ pub fn bake_lightmaps(scene: &Scene, env: &Cubemap, suns: &[BakeSun], opts: &Lig
         .collect()
 }
 
+/// Generates a mesh's UV1 for a `size × size` lightmap with the `uvunwrap`
+/// crate (charts grown within a normal cone, flattened by LSCM, packed with
+/// `padding` empty texels around each): a copy of the mesh whose seam
+/// vertices are duplicated (every attribute copied), with UV1 in `[0, 1]²`
+/// (v down, the lightmap's rows; the atlas's square texels, its unused rows
+/// left empty). Errors name what the unwrap refused.
+pub fn generate_uv1(m: &mobivis_data::Mesh, size: u32, padding: u32) -> Result<mobivis_data::Mesh, String> {
+    let positions: Vec<[f32; 3]> = m.positions.iter().map(|p| p.to_array()).collect();
+    let input = uvunwrap::MeshInput::new(&positions, &m.indices);
+    let opts = uvunwrap::Options {
+        density: uvunwrap::Density::Auto { page_size: size },
+        padding,
+        ..uvunwrap::Options::default()
+    };
+    let atlas =
+        uvunwrap::generate(&[input], &opts).map_err(|e| format!("mesh '{}': UV1 unwrap failed: {e}", m.name))?;
+    if atlas.page_count > 1 {
+        return Err(format!(
+            "mesh '{}': its {} charts need {} pages of {size}²; use a larger lightmap or --per-vertex",
+            m.name, atlas.chart_count, atlas.page_count
+        ));
+    }
+    let out =
+        atlas.meshes.into_iter().next().ok_or_else(|| format!("mesh '{}': the unwrap returned no mesh", m.name))?;
+    let pick = |v: &uvunwrap::OutputVertex| v.xref as usize;
+    let copy = |a: &Option<Vec<glam::Vec2>>| a.as_ref().map(|a| out.vertices.iter().map(|v| a[pick(v)]).collect());
+    let aspect = atlas.height as f32 / atlas.width.max(1) as f32;
+    Ok(mobivis_data::Mesh {
+        name: m.name.clone(),
+        positions: out.vertices.iter().map(|v| m.positions[pick(v)]).collect(),
+        normals: out.vertices.iter().filter_map(|v| m.normals.get(pick(v)).copied()).collect(),
+        tangents: m.tangents.as_ref().map(|t| out.vertices.iter().map(|v| t[pick(v)]).collect()),
+        uv0: copy(&m.uv0),
+        uv1: Some(out.vertices.iter().map(|v| Vec2::new(v.uv[0], v.uv[1] * aspect)).collect()),
+        colors: m.colors.as_ref().map(|c| out.vertices.iter().map(|v| c[pick(v)]).collect()),
+        indices: out.indices,
+        material: m.material,
+    })
+}
+
+/// The scene with a generated UV1 ([`generate_uv1`], 2 texels of padding)
+/// on every mesh that has none, and which meshes got one; `None` when every
+/// mesh has its own.
+pub fn with_generated_uv1(scene: &Scene, size: u32) -> Result<Option<(Scene, Vec<bool>)>, String> {
+    if scene.meshes.iter().all(|m| m.uv1.is_some()) {
+        return Ok(None);
+    }
+    let meshes: Vec<mobivis_data::Mesh> = scene
+        .meshes
+        .par_iter()
+        .map(|m| if m.uv1.is_some() { Ok(m.clone()) } else { generate_uv1(m, size, 2) })
+        .collect::<Result<_, _>>()?;
+    let generated = scene.meshes.iter().map(|m| m.uv1.is_none()).collect();
+    Ok(Some((Scene { meshes, ..scene.clone() }, generated)))
+}
+
 /// The surface point and unit normal behind each texel centre of a
 /// `size × size` map on the mesh's UV1 (`None` for texels no triangle
 /// covers; the last triangle wins), or `None` without UV1.

@@ -158,6 +158,107 @@ pub fn sky(width: u32) -> crate::HdrImage {
     crate::HdrImage::new(width, height, px).expect("sky size is valid")
 }
 
+/// The floor of [`room_panorama`]'s room, below its capture point (metres).
+pub const ROOM_FLOOR_Y: f32 = -1.2;
+
+/// A procedural room as seen from its middle, as an equirectangular HDR map
+/// (2:1, `width` wide): a 5 × 2.8 × 6 m box with the viewpoint 1.2 m above a
+/// checkered floor, walls of coloured tiles and a ceiling of panels
+/// (corners for a capture's feature matcher), a window onto a bright sky in
+/// the −Z wall and a lamp panel in the ceiling, about 11 stops from the darkest tile to the lamp.
+/// Deterministic, for the AR demo: a scene to "scan" with no files.
+pub fn room_panorama(width: u32) -> crate::HdrImage {
+    let width = width.max(4) & !1;
+    let height = width / 2;
+    let (lo, hi) = (Vec3::new(-2.5, ROOM_FLOOR_Y, -3.0), Vec3::new(2.5, ROOM_FLOOR_Y + 2.8, 3.0));
+    let hash = |x: i32, y: i32, z: i32| {
+        let mut v = (x as u32).wrapping_mul(0x8DA6_B343)
+            ^ (y as u32).wrapping_mul(0xD816_3841)
+            ^ (z as u32).wrapping_mul(0xCB1A_B31F);
+        v ^= v >> 13;
+        v = v.wrapping_mul(0x5BD1_E995);
+        v ^= v >> 15;
+        (v & 0xFFFF) as f32 / 65535.0
+    };
+    let radiance = |d: Vec3| -> [f32; 3] {
+        // The nearest wall the ray from the viewpoint (the origin) meets.
+        let t = |lo: f32, hi: f32, c: f32| {
+            if c > 1e-6 {
+                hi / c
+            } else if c < -1e-6 {
+                lo / c
+            } else {
+                f32::INFINITY
+            }
+        };
+        let (tx, ty, tz) = (t(lo.x, hi.x, d.x), t(lo.y, hi.y, d.y), t(lo.z, hi.z, d.z));
+        let p = d * tx.min(ty).min(tz);
+        // Light falls off away from the window and the lamp.
+        let lit = 0.35 + 0.25 * (-(p.z - lo.z) / 3.0).exp() + 0.15 * (p.y - lo.y) / (hi.y - lo.y);
+        if ty <= tx && ty <= tz {
+            if d.y > 0.0 {
+                // Ceiling: a 1.2 × 0.8 m lamp panel.
+                if p.x.abs() < 0.6 && (p.z + 0.5).abs() < 0.4 {
+                    return [60.0, 57.0, 50.0];
+                }
+                // Acoustic panels of 0.4 m, each its own shade, in a dark grid.
+                let (i, k) = ((p.x / 0.4).floor() as i32, (p.z / 0.4).floor() as i32);
+                let (fx, fz) = (p.x / 0.4 - i as f32, p.z / 0.4 - k as f32);
+                if fx.min(fz) < 0.04 {
+                    return [0.06 * lit; 3];
+                }
+                let shade = 0.3 + 0.5 * hash(i, k, 21);
+                return [shade * lit, shade * lit, 0.95 * shade * lit];
+            }
+            // Floor: 0.5 m checker of oak and slate, each tile its own shade.
+            let (i, k) = ((p.x / 0.5).floor() as i32, (p.z / 0.5).floor() as i32);
+            let (a, b) = ([0.55, 0.36, 0.2], [0.16, 0.17, 0.2]);
+            let tone = if (i + k).rem_euclid(2) == 0 { a } else { b };
+            let shade = 0.6 + 0.8 * hash(i, k, 31);
+            return tone.map(|v| v * lit * shade);
+        }
+        let (along, up, wall) = if tz <= tx {
+            (p.x, p.y, if d.z < 0.0 { 0 } else { 1 })
+        } else {
+            (p.z, p.y, if d.x < 0.0 { 2 } else { 3 })
+        };
+        // Window in the −Z wall: 2.0 × 1.2 m, cross mullions 6 cm wide.
+        if wall == 0 && along.abs() < 1.0 && (up - 0.6).abs() < 0.6 {
+            if along.abs() < 0.03 || (up - 0.6).abs() < 0.03 {
+                return [0.05, 0.045, 0.04];
+            }
+            let s = 1.0 - (up - 0.6 + 0.6) / 1.2;
+            return [6.0 + 4.0 * s, 8.0 + 3.0 * s, 12.0];
+        }
+        // Tiles of 0.25 m, each its own colour and shade.
+        let (i, j) = ((along / 0.25).floor() as i32, (up / 0.25).floor() as i32);
+        let (r, g, b) = (hash(i, j, wall), hash(i, j, wall + 7), hash(i, j, wall + 13));
+        let shade = 0.15 + 0.85 * r;
+        [shade * (0.4 + 0.6 * g) * lit, shade * (0.5 + 0.5 * b) * lit, shade * (0.35 + 0.65 * (1.0 - g)) * lit]
+    };
+    // 3 × 3 taps per pixel: the tile edges are sharp.
+    let mut px = Vec::with_capacity((width * height) as usize);
+    for y in 0..height {
+        for x in 0..width {
+            let mut acc = [0.0f32; 3];
+            for j in 0..3 {
+                for i in 0..3 {
+                    let (u, v) = (
+                        (x as f32 + (i as f32 + 0.5) / 3.0) / width as f32,
+                        (y as f32 + (j as f32 + 0.5) / 3.0) / height as f32,
+                    );
+                    let c = radiance(crate::env::equirect_direction(u, v));
+                    for k in 0..3 {
+                        acc[k] += c[k] / 9.0;
+                    }
+                }
+            }
+            px.push(acc);
+        }
+    }
+    crate::HdrImage::new(width, height, px).expect("room size is valid")
+}
+
 /// A UV sphere of `radius` at `center` with `rings × 2·rings` quads:
 /// positions, exact normals, equirect UVs (UV0 and, for a lightmap, UV1),
 /// counter-clockwise outside.

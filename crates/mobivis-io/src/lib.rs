@@ -142,7 +142,7 @@ pub use ktx2_read::{read_ktx2_cubemap, read_ktx2_cubemap_with, read_ktx2_rg16f};
 pub use ktx2_write::{BlockCodec, Ktx2Format, Texels2d, write_ktx2_2d, write_ktx2_cubemap, write_ktx2_cubemap_with};
 pub use mesh::{
     BezierPatch, MeshFormat, MeshOptions, MeshReport, bezier_subdivisions_for, evaluate_bezier_patch,
-    read_bezier_patches, read_mesh, read_mesh_with_report, read_mesh_y_up, tessellate_bezier_patches,
+    read_bezier_patches, read_mesh, read_mesh_with_report, read_mesh_y_up, tessellate_bezier_patches, write_glb,
 };
 pub use mobivis_data::Volume;
 pub use mobivis_data::texel::{RGB9E5_MAX, pack_f16, pack_rg11b10, pack_rgb9e5, unpack_rg11b10, unpack_rgb9e5};

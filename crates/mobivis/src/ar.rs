@@ -61,14 +61,93 @@ pub(crate) fn ar_environment(path: &Path) -> Result<(SceneEnvironment, Cubemap, 
         return Ok((env, radiance, None));
     }
     let img = crate::capture::read_panorama(path)?;
+    let (env, radiance) = environment_of_panorama(&img);
+    Ok((env, radiance, Some(img)))
+}
+
+/// The image-based light of a panorama baked on the CPU (SH9, GGX on a 64²
+/// cube, the DFG table) and its radiance cube.
+fn environment_of_panorama(img: &HdrImage) -> (SceneEnvironment, Cubemap) {
     use mobivis_bake::env as cpu;
-    let cube = cpu::build_mips(&cpu::equirect_to_cubemap(&img, 64));
+    let cube = cpu::build_mips(&cpu::equirect_to_cubemap(img, 64));
     let env = SceneEnvironment {
         sh9: cpu::project_sh9(&cube),
         ggx: cpu::ggx_prefilter(&cube, 64, 5, 128),
         dfg: (64, cpu::dfg_lut(64, 128)),
     };
-    Ok((env, cube.level_cube(0), Some(img)))
+    (env, cube.level_cube(0))
+}
+
+/// What the AR showcase of `mobivis demo` measured.
+pub(crate) struct DemoAr {
+    /// Frames of the virtual scan (bursts included).
+    pub(crate) frames: usize,
+    /// Mean orientation error of the IMU and after the capture's alignment, degrees.
+    pub(crate) orientation_deg: (f32, f32),
+    /// Median |log2 error| of the captured map against the room.
+    pub(crate) median_log2: f32,
+    /// The files written: photograph, captured map, composite (and the
+    /// room's true panorama, `ar-room-panorama.exr`).
+    pub(crate) files: [PathBuf; 3],
+}
+
+/// The AR showcase of `mobivis demo`, with no files: a phone's scan of the
+/// procedural room ([`mobivis_data::synthetic::room_panorama`]: 320×240
+/// frames, 2° IMU noise, auto-exposure, HDR bursts), captured into a 512×256
+/// map, then a generated cup on the room's floor lit by that map over a
+/// "photograph" of the room taken at the first frame's exposure.
+pub(crate) fn demo(gpu: &Gpu, out: &Path) -> Result<DemoAr> {
+    use mobivis_bake::capture::synth::{SynthOptions, render_view, synth_capture};
+    use mobivis_bake::capture::{CaptureOptions, capture_environment, median_log2_error, resample_equirect, scaled};
+    use mobivis_data::capture::{FrameCamera, Pinhole, Response, orientation_error_deg};
+    let room = mobivis_data::synthetic::room_panorama(2048);
+    let synth = SynthOptions { width: 320, height: 240, burst_max: 6, ..SynthOptions::default() };
+    let scan = synth_capture(&room, &synth);
+    let frames: Vec<_> = scan.iter().map(|f| f.frame.clone()).collect();
+    let r = capture_environment(&frames, &CaptureOptions { width: 512, height: 256, ..CaptureOptions::default() });
+    let mean = |f: &dyn Fn(usize) -> f32| (0..scan.len()).map(f).sum::<f32>() / scan.len() as f32;
+    let before = mean(&|j| orientation_error_deg(scan[j].true_orientation, scan[j].frame.camera.orientation));
+    let after = mean(&|j| orientation_error_deg(scan[j].true_orientation, r.frames[j].orientation));
+    // The capture is relative to its first frame's exposure.
+    let e0 = scan[0].true_exposure / r.frames[0].exposure;
+    let truth = resample_equirect(&room, 512, 256);
+    let (median_log2, _) = median_log2_error(&scaled(&r.map, e0), &truth, Some(&r.coverage));
+    let map_file = out.join("ar-room-captured.exr");
+    mobivis_io::write_exr_rgb(&map_file, &r.map)?;
+    mobivis_io::write_exr_rgb(&out.join("ar-room-panorama.exr"), &room)?;
+    // The "photograph": the room from the capture point, level, exposed
+    // like the first frame.
+    let (w, h) = (640u32, 480u32);
+    let camera = FrameCamera { orientation: glam::Quat::IDENTITY, pinhole: Pinhole::from_fov(w, h, 90.0) };
+    let photo: Vec<u8> = render_view(&room, &camera, w, h)
+        .iter()
+        .flat_map(|c| {
+            let [r, g, b] = c.map(|v| (Response::Srgb.encode((v * e0).clamp(0.0, 1.0)) * 255.0).round() as u8);
+            [r, g, b, 255]
+        })
+        .collect();
+    let photo_file = out.join("ar-room-photo.png");
+    mobivis_io::write_png(&photo_file, w, h, &photo)?;
+    let (env, radiance) = environment_of_panorama(&r.map);
+    let fov_y = 2.0 * ((90f32.to_radians() * 0.5).tan() * h as f32 / w as f32).atan().to_degrees();
+    let at = Placement {
+        place: Vec3::new(0.3, mobivis_data::synthetic::ROOM_FLOOR_Y, -2.3),
+        size: 0.8,
+        fov_y_deg: fov_y,
+        rays: 64,
+    };
+    let ar = prepare_ar(gpu, mobivis_data::synthetic::cup(96, 49), &env, &radiance, None, &at)?;
+    let pipes = ar.renderer.pipelines(gpu, ShadingPath::Forward)?;
+    let frame = SceneFrame { view: ar.view, lights: &[], points: &[], tonemap: ToneMap::None, exposure: 1.0 };
+    let rendered = ar.renderer.render(gpu, &pipes, &frame, w, h)?;
+    let composite_file = out.join("ar-room.png");
+    mobivis_io::write_png(&composite_file, w, h, &ar.composite(&photo, &rendered, w, h))?;
+    Ok(DemoAr {
+        frames: frames.len(),
+        orientation_deg: (before, after),
+        median_log2,
+        files: [photo_file, map_file, composite_file],
+    })
 }
 
 /// Per-vertex AO of a `bake ao --per-vertex` folder, checked against the scene.

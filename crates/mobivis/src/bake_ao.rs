@@ -26,7 +26,8 @@ pub(crate) struct BakeAoArgs {
     /// Per-vertex AO (the default).
     #[arg(long, conflicts_with = "lightmap")]
     pub(crate) per_vertex: bool,
-    /// AO into a SIZE×SIZE lightmap per mesh on its UV1 (meshes need a second UV set).
+    /// AO into a SIZE×SIZE lightmap per mesh on its UV1; meshes without one get a generated UV1 (uvunwrap), and
+    /// the model with it is written as OUT/model.glb.
     #[arg(long, value_name = "SIZE")]
     pub(crate) lightmap: Option<u32>,
     /// Also bake the AO the object casts on the plane it stands on (the real-world proxy), ground.png.
@@ -78,15 +79,21 @@ pub(crate) fn run(a: &BakeAoArgs) -> Result<()> {
     let model = a.model.to_string_lossy().into_owned();
     let scene = crate::scene::load_model_file(&model, a.subdivisions, &a.up)?;
     let opts = AoBakeOptions { rays: a.rays, radius: a.radius.unwrap_or(f32::INFINITY), ..AoBakeOptions::default() };
-    if a.lightmap.is_some()
-        && let Some(m) = scene.meshes.iter().find(|m| m.uv1.is_none())
-    {
-        return Err(bad(format!(
-            "{}: mesh '{}' has no UV1 (second UV set) for --lightmap; use --per-vertex",
-            a.model.display(),
-            m.name
-        )));
-    }
+    // Meshes without a UV1 (second UV set) get one for --lightmap; the
+    // unwrapped model is written beside the maps, since they only fit it.
+    let mut generated = vec![false; scene.meshes.len()];
+    let scene = match a.lightmap {
+        Some(size) => match mobivis_bake::lightmap::with_generated_uv1(&scene, size)
+            .map_err(|e| bad(format!("{}: {e}", a.model.display())))?
+        {
+            Some((s, g)) => {
+                generated = g;
+                s
+            }
+            None => scene,
+        },
+        None => scene,
+    };
     let t0 = Instant::now();
     let out = &a.output;
     let manifest = crate::outdir::write_folder(out, "manifest.json", "an AO bake", |tmp| {
@@ -103,7 +110,11 @@ pub(crate) fn run(a: &BakeAoArgs) -> Result<()> {
                 sum += map.iter().map(|&v| f64::from(v)).sum::<f64>();
                 count += map.len();
                 meshes.push(json!({"name": m.name, "vertices": m.positions.len(), "triangles": m.indices.len() / 3,
-                                   "file": file, "size": size, "uv": 1}));
+                                   "file": file, "size": size, "uv": 1,
+                                   "uv1": if generated[i] { "generated" } else { "model" }}));
+            }
+            if generated.contains(&true) {
+                mobivis_io::write_glb(&tmp.join("model.glb"), &scene)?;
             }
         } else {
             mode = "per-vertex";
@@ -139,6 +150,7 @@ pub(crate) fn run(a: &BakeAoArgs) -> Result<()> {
             "radius": a.radius,
             "up": "y",
             "meshes": meshes,
+            "model_with_uv1": generated.contains(&true).then_some("model.glb"),
             "ground": ground,
             "mean_access": if count > 0 { sum / count as f64 } else { 1.0 },
             "seconds": t0.elapsed().as_secs_f64(),

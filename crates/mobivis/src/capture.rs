@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use mobivis_bake::capture::synth::{SynthOptions, synth_capture};
 use mobivis_bake::capture::{
-    CaptureFrame, CaptureOptions, CaptureResult, ResponseMode, capture_environment, irradiance_error,
+    CaptureFrame, CaptureOptions, CaptureResult, Photometric, ResponseMode, capture_environment, irradiance_error,
     median_log2_error, resample_equirect, scaled,
 };
 use mobivis_data::HdrImage;
@@ -51,10 +51,11 @@ pub(crate) struct MergeArgs {
     /// Camera response: srgb, gamma2.2 (any gammaG), linear, filmic, or recover (Debevec–Malik from the overlaps).
     #[arg(long, default_value = "srgb")]
     pub(crate) response: String,
-    /// Orientation refinement: none (trust the IMU), features (FAST + BRIEF + RANSAC on a rotation), or
-    /// photometric (features, and for frames without any, Gauss-Newton on the image itself: for featureless sky;
-    /// on blank walls it can settle wrongly).
-    #[arg(long, default_value = "features")]
+    /// Orientation refinement: auto (features, then the frames without any, such as clear sky, photometrically
+    /// outwards from the feature-aligned ones: Gauss-Newton on the image itself), features (FAST + BRIEF + RANSAC
+    /// on a rotation, nothing else), photometric (features, else photometric, frame by frame in capture order: for
+    /// scans with next to no features; on blank walls one wrong fit spreads) or none (trust the IMU).
+    #[arg(long, default_value = "auto")]
     pub(crate) align: String,
     /// Per-frame report (refined orientation, estimated exposure, residual_px) and totals (coverage) as JSON.
     #[arg(long, value_name = "REPORT.json")]
@@ -331,10 +332,11 @@ pub(crate) fn capture_options(size: &str, response: &str, align: &str) -> Result
         })?),
     };
     let (align, photometric) = match align {
-        "features" => (true, false),
-        "photometric" => (true, true),
-        "none" => (false, false),
-        s => return Err(bad(format!("--align '{s}': expected none, features or photometric"))),
+        "auto" => (true, Photometric::After),
+        "photometric" => (true, Photometric::InOrder),
+        "features" => (true, Photometric::Off),
+        "none" => (false, Photometric::Off),
+        s => return Err(bad(format!("--align '{s}': expected auto, features, photometric or none"))),
     };
     Ok(CaptureOptions { width: w, height: h, response, align, photometric, ..CaptureOptions::default() })
 }

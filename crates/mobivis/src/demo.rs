@@ -201,6 +201,26 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
             mobivis_bake::ao::access_error(&values, &reference).psnr
         );
     }
-    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 4 + algos.len(), out.display());
+    // AR: a phone's scan of a procedural room captured into an HDR map,
+    // then a cup lit by it, composited over a photograph of the room.
+    let t = std::time::Instant::now();
+    let ar = crate::ar::demo(&gpu, out)?;
+    println!(
+        "{:<16} {:<10} {:>9} {:>9} {:>9.1} {:>10}  {} (scan of {} frames: orientation {:.2}° → {:.2}°, map median |log2 error| {:.3}; {}, {})",
+        "room (AR)",
+        "composite",
+        "640x480",
+        "–",
+        t.elapsed().as_secs_f64() * 1e3,
+        "–",
+        ar.files[2].display(),
+        ar.frames,
+        ar.orientation_deg.0,
+        ar.orientation_deg.1,
+        ar.median_log2,
+        ar.files[0].display(),
+        ar.files[1].display()
+    );
+    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 7 + algos.len(), out.display());
     Ok(())
 }

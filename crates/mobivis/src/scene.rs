@@ -47,8 +47,8 @@ pub(crate) struct SceneArgs {
     /// The model's up axis: y, z, or auto (z for Bézier patch files, whose teapot is Z-up; y otherwise, as glTF).
     #[arg(long, default_value = "auto")]
     pub(crate) up: String,
-    /// Bake HDR lightmaps (sky light with occlusion and the key light with shadows, per UV1 texel) for the meshes
-    /// that have UV1, stored as rgbm or rgb9e5, and take their static diffuse light from them.
+    /// Bake HDR lightmaps (sky light with occlusion and the key light with shadows, per UV1 texel; UV1 generated
+    /// where a mesh has none), stored as rgbm or rgb9e5, and take their static diffuse light from them.
     #[arg(long, value_name = "FORMAT")]
     pub(crate) lightmaps: Option<String>,
     /// A point light at X,Y,Z (world units of the model) with intensity I (irradiance at distance 1, default 10)
@@ -193,6 +193,7 @@ pub(crate) fn prepare(gpu: &Gpu, a: &SceneArgs, scene: &Scene) -> Result<Prepare
         None => default_environment(),
     };
     let lights = lights(a);
+    let mut unwrapped = None;
     let (maps, format) = match &a.lightmaps {
         None => (Vec::new(), mobivis_render::scene::LightmapFormat::default()),
         Some(f) => {
@@ -205,6 +206,9 @@ pub(crate) fn prepare(gpu: &Gpu, a: &SceneArgs, scene: &Scene) -> Result<Prepare
                 return Err(bad("--lightmap-size must be 4 to 2048 and --lightmap-samples 1 to 65536"));
             }
             let t = std::time::Instant::now();
+            // Meshes without UV1 get a generated one (uvunwrap).
+            unwrapped = mobivis_bake::lightmap::with_generated_uv1(scene, a.lightmap_size).map_err(bad)?;
+            let scene = unwrapped.as_ref().map_or(scene, |u| &u.0);
             let suns: Vec<mobivis_bake::lightmap::BakeSun> = lights
                 .iter()
                 .map(|l| mobivis_bake::lightmap::BakeSun { direction: l.direction, color: l.color })
@@ -218,8 +222,9 @@ pub(crate) fn prepare(gpu: &Gpu, a: &SceneArgs, scene: &Scene) -> Result<Prepare
             };
             let maps = mobivis_bake::lightmap::bake_lightmaps(scene, &sky, &suns, &opts);
             let n = maps.iter().flatten().count();
+            let made = unwrapped.as_ref().map_or(0, |u| u.1.iter().filter(|&&g| g).count());
             eprintln!(
-                "lightmaps: {n} of {} meshes (those with UV1), {}² at {} rays per texel, baked in {:.2} s",
+                "lightmaps: {n} of {} meshes ({made} with a generated UV1), {}² at {} rays per texel, baked in {:.2} s",
                 scene.meshes.len(),
                 a.lightmap_size,
                 a.lightmap_samples,
@@ -228,6 +233,7 @@ pub(crate) fn prepare(gpu: &Gpu, a: &SceneArgs, scene: &Scene) -> Result<Prepare
             (maps, format)
         }
     };
+    let scene = unwrapped.as_ref().map_or(scene, |u| &u.0);
     let renderer = SceneRenderer::with_lightmaps(gpu, scene, Some(&env), &maps, format)?;
     let mut points = Vec::new();
     for s in &a.point_light {

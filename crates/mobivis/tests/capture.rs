@@ -209,11 +209,25 @@ fn bake_ao_writes_vertex_and_ground_ao_and_refuses_bad_input() {
     let (w, h) = g.dimensions();
     // Dark under the box, open far from it.
     assert!(g.get_pixel(w / 2, h / 2)[0] < 40 && g.get_pixel(1, 1)[0] > 200);
+    // A lightmap of a model without UV1: one is generated, and the model
+    // with it written beside the maps, the same triangles.
+    let lm = dir.join("ao-lightmap");
+    let res = mobivis(&["bake", "ao", model.to_str().unwrap(), "-o", lm.to_str().unwrap(), "--lightmap", "64"]);
+    assert!(res.status.success(), "{}", stderr(&res));
+    let m = report(&lm.join("manifest.json"));
+    assert_eq!(m["model_with_uv1"], "model.glb");
+    assert_eq!(m["meshes"][0]["uv1"], "generated");
+    let back = mobivis_io::read_mesh(&lm.join("model.glb"), &mobivis_io::MeshOptions::default()).unwrap();
+    let original = mobivis_io::read_mesh(&model, &mobivis_io::MeshOptions::default()).unwrap();
+    assert_eq!(back.triangle_count(), original.triangle_count());
+    assert!(back.meshes.iter().all(|m| m.uv1.is_some()));
+    let map = image::open(lm.join("lightmap_0.png")).unwrap().to_luma8();
+    assert!(map.pixels().any(|p| p[0] > 250) && map.pixels().any(|p| p[0] < 190), "the crease is darker");
     // Bad input: exit 2, one line, no output.
     for args in [
         vec!["bake", "ao", "missing.obj", "-o", "x"],
         vec!["bake", "ao", model.to_str().unwrap(), "-o", "y", "--rays", "0"],
-        vec!["bake", "ao", model.to_str().unwrap(), "-o", "z", "--lightmap", "64"],
+        vec!["bake", "ao", model.to_str().unwrap(), "-o", "z", "--lightmap", "2"],
     ] {
         let res = mobivis(&args);
         let e = stderr(&res);

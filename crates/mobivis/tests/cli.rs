@@ -286,6 +286,26 @@ fn demo_renders_every_mode_of_both_datasets() {
         assert!(img.pixels().any(|p| p[0] < 200), "ao-spheres-{name}.png shows occlusion");
         assert!(table.contains(&format!("ao-spheres-{name}.png")), "the table lists AO {name}");
     }
+    // The AR showcase: the composite is the photograph away from the cup
+    // (the wall up left, the far corner of the floor), and not on the cup.
+    let photo = read_png(&dir.join("ar-room-photo.png"));
+    let ar = read_png(&dir.join("ar-room.png"));
+    assert_eq!(photo.dimensions(), ar.dimensions());
+    let diff = |x: u32, y: u32| (0..3).map(|c| photo.get_pixel(x, y)[c].abs_diff(ar.get_pixel(x, y)[c])).max().unwrap();
+    for (x, y) in [(40, 120), (600, 120), (40, 460)] {
+        assert!(diff(x, y) <= 1, "ar-room.png differs from the photograph at ({x}, {y}), far from the cup");
+    }
+    let cup = (330..390).flat_map(|x| (320..400).map(move |y| (x, y))).filter(|&(x, y)| diff(x, y) > 8).count();
+    assert!(cup > 60 * 80 / 2, "the cup covers only {cup} pixels of its box in ar-room.png");
+    // The capture behind it aligned the scan: the line reports IMU → aligned orientation error.
+    let line = table.lines().find(|l| l.contains("ar-room.png")).expect("the table lists the AR composite");
+    let degrees: Vec<f32> = line
+        .split("orientation ")
+        .nth(1)
+        .and_then(|s| s.split(',').next())
+        .map(|s| s.split('→').filter_map(|d| d.trim().trim_end_matches('°').parse().ok()).collect())
+        .unwrap_or_default();
+    assert!(degrees.len() == 2 && degrees[1] < 0.5 * degrees[0], "no alignment in: {line}");
 }
 
 #[test]

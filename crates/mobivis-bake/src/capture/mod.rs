@@ -126,11 +126,9 @@ pub struct CaptureOptions {
     pub response: ResponseMode,
     /// Refine orientations by feature matching.
     pub align: bool,
-    /// When features fail, align photometrically
-    /// ([`align::align_photometric`]): for scans of featureless sky; off by
-    /// default, since on a blank wall it can settle in a wrong minimum that
-    /// later frames then follow.
-    pub photometric: bool,
+    /// Whether and when frames that features could not place are aligned
+    /// photometrically ([`align::align_photometric`]).
+    pub photometric: Photometric,
     /// Matcher parameters.
     pub align_options: AlignOptions,
     /// Codes within this distance of 0 or 255 get zero merge weight.
@@ -144,11 +142,30 @@ impl Default for CaptureOptions {
             height: 512,
             response: ResponseMode::Known(Response::Srgb),
             align: true,
-            photometric: false,
+            photometric: Photometric::After,
             align_options: AlignOptions::default(),
             clip: 4.0,
         }
     }
+}
+
+/// When [`CaptureOptions::photometric`] aligns photometrically.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Photometric {
+    /// Never: frames without features keep their IMU orientation.
+    Off,
+    /// After all the feature-aligned frames (the default): in waves outwards
+    /// from them, each frame of a wave against the frames placed before it,
+    /// then once more against all. The feature-aligned frames never align
+    /// against a photometric one, so a fit that settles in a wrong minimum
+    /// (a blank wall) misleads none of them. For scans of some featureless
+    /// sky.
+    After,
+    /// In capture order, as the fallback of each frame's feature alignment:
+    /// later frames align against photometric ones too. For scans with
+    /// next to no features (a clear sky all round), where `After` has
+    /// nothing to start from; on a blank wall one wrong fit spreads.
+    InOrder,
 }
 
 /// What happened to one frame.
@@ -385,6 +402,19 @@ struct Ctx<'a> {
     opts: &'a CaptureOptions,
 }
 
+/// How [`align_one`] aligns.
+#[derive(Clone, Copy, PartialEq)]
+enum Method {
+    /// Not at all: the exposure only.
+    None,
+    /// Features.
+    Features,
+    /// Features, else photometrically.
+    Either,
+    /// Photometrically.
+    Photometric,
+}
+
 /// Aligns frame `j` (from `start`) against the anchored frames other than
 /// itself and re-estimates its exposure: `(orientation, exposure,
 /// alignment)`; the alignment is `None` when matching failed (the
@@ -395,38 +425,53 @@ fn align_one(
     frames: &[CaptureFrame],
     states: &[State],
     ctx: &Ctx<'_>,
-    align: bool,
+    method: Method,
 ) -> (Quat, f32, Option<Alignment>) {
     let Ctx { response, table, opts } = *ctx;
     let f = &frames[j];
-    let regs: Vec<Registered<'_>> = (0..states.len())
-        .filter(|&i| i != j && states[i].anchored)
-        .map(|i| {
-            Registered::new(
-                &frames[i],
-                FrameCamera { orientation: states[i].orientation, ..frames[i].camera },
-                states[i].exposure,
-            )
-        })
-        .collect();
+    let registered = |anchored_only: bool| -> Vec<Registered<'_>> {
+        (0..states.len())
+            .filter(|&i| i != j && (states[i].anchored || !anchored_only))
+            .map(|i| {
+                Registered::new(
+                    &frames[i],
+                    FrameCamera { orientation: states[i].orientation, ..frames[i].camera },
+                    states[i].exposure,
+                )
+            })
+            .collect()
+    };
+    let regs = registered(true);
     let keep_exposure = f.exposure.is_some() || j == 0;
     let mut exposure = states[j].exposure;
     let camera = FrameCamera { orientation: start, ..f.camera };
     let view = render_registered(&regs, &camera, f.width, f.height, table, opts.clip);
-    if !keep_exposure && let Some(e) = estimate_exposure(f, &view, table, opts.clip) {
-        exposure = e;
+    if !keep_exposure {
+        match estimate_exposure(f, &view, table, opts.clip) {
+            Some(e) => exposure = e,
+            // Nothing anchored overlaps (the zenith above a ring of clear
+            // sky that features could not place): the frames as placed by
+            // the IMU, which is close enough for a smooth sky's exposure.
+            None => {
+                let view = render_registered(&registered(false), &camera, f.width, f.height, table, opts.clip);
+                if let Some(e) = estimate_exposure(f, &view, table, opts.clip) {
+                    exposure = e;
+                }
+            }
+        }
     }
-    if !align {
+    if method == Method::None {
         return (start, exposure, None);
     }
     let (grey_view, mask) = grey_of_view(&view, f.width, f.height, exposure, response);
     let grey = grey_of_codes(f);
-    let found =
-        align::align_frame(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options, j as u64).or_else(|| {
-            opts.photometric
-                .then(|| align::align_photometric(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options))
-                .flatten()
-        });
+    let photometric = || align::align_photometric(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options);
+    let features = || align::align_frame(&grey, &grey_view, &mask, &f.camera.pinhole, &opts.align_options, j as u64);
+    let found = match method {
+        Method::Photometric => photometric(),
+        Method::Either => features().or_else(photometric),
+        _ => features(),
+    };
     let Some(a) = found else {
         return (start, exposure, None);
     };
@@ -451,7 +496,8 @@ fn burst_base(j: usize, frames: &[CaptureFrame]) -> Option<usize> {
 /// Registration of every frame (orientation, exposure): a sequential pass
 /// in capture order, retries of the frames that failed against everything
 /// anchored since, one refinement pass of every frame against all the
-/// others, then the gauge.
+/// others, the photometric pass over what features could not place, then
+/// the gauge.
 fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions) -> Vec<FrameReport> {
     let table = response.decode_table();
     let n = frames.len();
@@ -469,6 +515,7 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
     let mut burst_steps: Vec<f32> = Vec::new();
     let bases: Vec<Option<usize>> = (0..n).map(|j| burst_base(j, frames)).collect();
     let ctx = Ctx { response, table: &table, opts };
+    let by_features = if opts.photometric == Photometric::InOrder { Method::Either } else { Method::Features };
     let step = |j: usize, states: &mut Vec<State>, visible: usize, estimated: &mut Vec<bool>, steps: &mut Vec<f32>| {
         if frames[j].exposure.is_none() && j > 0 {
             estimated[j] = true;
@@ -504,14 +551,15 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
                     states[j].exposure = e_prev * *m;
                 } else {
                     let (_, e, _) =
-                        align_one(j, states[b].orientation, &frames[..visible], &states[..visible], &ctx, false);
+                        align_one(j, states[b].orientation, &frames[..visible], &states[..visible], &ctx, Method::None);
                     states[j].exposure = e;
                 }
             }
             return;
         }
         let start = states[j].orientation;
-        let (q, e, a) = align_one(j, start, &frames[..visible], &states[..visible], &ctx, opts.align);
+        let method = if opts.align { by_features } else { Method::None };
+        let (q, e, a) = align_one(j, start, &frames[..visible], &states[..visible], &ctx, method);
         states[j].exposure = e;
         if a.is_some() || !opts.align {
             states[j].orientation = q;
@@ -539,7 +587,7 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
         for j in 0..n {
             if (states[j].alignment.is_some() || j == 0) && bases[j].is_none() {
                 let start = states[j].orientation;
-                let (q, e, a) = align_one(j, start, frames, &states, &ctx, true);
+                let (q, e, a) = align_one(j, start, frames, &states, &ctx, by_features);
                 if let Some(a) = a {
                     states[j].orientation = q;
                     states[j].alignment = Some(a);
@@ -549,6 +597,48 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
                 }
             }
         }
+        // 4. What features could not place (sky), photometrically: in
+        // waves, each frame of a wave against the frames placed before it
+        // (features, earlier waves), never against its own wave's. The
+        // feature-aligned frames are final by now, so a photometric fit
+        // that settles wrongly (a blank wall) misleads no one of them.
+        let mut waves = 0;
+        while opts.photometric == Photometric::After && waves < 8 {
+            waves += 1;
+            let placed: Vec<(usize, Quat, f32, Alignment)> = (1..n)
+                .into_par_iter()
+                .filter(|&j| !states[j].anchored && bases[j].is_none())
+                .filter_map(|j| {
+                    let (q, e, a) = align_one(j, states[j].orientation, frames, &states, &ctx, Method::Photometric);
+                    a.map(|a| (j, q, e, a))
+                })
+                .collect();
+            if placed.is_empty() {
+                break;
+            }
+            for (j, q, e, a) in placed {
+                states[j].orientation = q;
+                states[j].exposure = e;
+                states[j].alignment = Some(a);
+                states[j].anchored = true;
+            }
+        }
+        // Then each photometric frame once more, against all the others.
+        if waves > 0 {
+            let refined: Vec<(usize, Quat, f32, Alignment)> = (1..n)
+                .into_par_iter()
+                .filter(|&j| states[j].alignment.is_some_and(|a| a.photometric))
+                .filter_map(|j| {
+                    let (q, e, a) = align_one(j, states[j].orientation, frames, &states, &ctx, Method::Photometric);
+                    a.map(|a| (j, q, e, a))
+                })
+                .collect();
+            for (j, q, e, a) in refined {
+                states[j].orientation = q;
+                states[j].exposure = e;
+                states[j].alignment = Some(a);
+            }
+        }
         // Burst members follow their base.
         for j in 1..n {
             if let Some(b) = bases[j] {
@@ -556,10 +646,11 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
                 states[j].anchored = states[b].anchored;
             }
         }
-        // 4. The gauge: the anchored frames agree with each other but share
+        // 5. The gauge: the anchored frames agree with each other but share
         // the reference's error; the mean of reported · refined⁻¹ over them
-        // removes it (the IMU's errors are zero-mean).
-        let members: Vec<usize> = (0..n).filter(|&j| states[j].anchored).collect();
+        // removes it (the IMU's errors are zero-mean). One term per IMU
+        // reading: a burst shares its first frame's.
+        let members: Vec<usize> = (0..n).filter(|&j| states[j].anchored && bases[j].is_none()).collect();
         if members.len() > 1 {
             let mut acc = glam::Vec4::ZERO;
             let mut first: Option<Quat> = None;
@@ -576,8 +667,8 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
                 acc += glam::Vec4::from(g);
             }
             let gauge = Quat::from_vec4(acc).normalize();
-            for &j in &members {
-                states[j].orientation = (gauge * states[j].orientation).normalize();
+            for s in states.iter_mut().filter(|s| s.anchored) {
+                s.orientation = (gauge * s.orientation).normalize();
             }
         }
     }
@@ -857,11 +948,15 @@ pub fn median_log2_error(a: &HdrImage, b: &HdrImage, mask: Option<&[u8]>) -> (f3
     (*m, e.len())
 }
 
-/// Resamples an equirect to `w × h` by box-averaging (for comparing maps of
-/// different sizes): each output pixel the solid-angle weighted mean of
-/// `k × k` bilinear taps.
+/// Resamples an equirect to `w × h` by box-averaging (for comparing maps,
+/// of different sizes or not): each output pixel the solid-angle weighted
+/// mean of the bilinear radiance over its footprint, `k × k` taps with
+/// at least 4 per source pixel and per axis. At the source's own size too:
+/// the pixel centre alone is not the footprint's mean (a capture, which
+/// averages its frames over the footprint, would differ from it by the
+/// filter on fine texture).
 pub fn resample_equirect(img: &HdrImage, w: u32, h: u32) -> HdrImage {
-    let k = (img.width() / w.max(1)).clamp(1, 8);
+    let k = (4 * img.width().div_ceil(w.max(1))).clamp(4, 16);
     let px: Vec<[f32; 3]> = (0..w * h)
         .into_par_iter()
         .map(|p| {

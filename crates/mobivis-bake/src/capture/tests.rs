@@ -164,7 +164,7 @@ fn featureless_frames_align_photometrically() {
     let s = synth_capture(&env, &opts);
     let r = capture_environment(
         &frames_of(&s),
-        &CaptureOptions { width: 256, height: 128, photometric: true, ..Default::default() },
+        &CaptureOptions { width: 256, height: 128, photometric: Photometric::InOrder, ..Default::default() },
     );
     let err = |q: &dyn Fn(usize) -> Quat| {
         s.iter().enumerate().map(|(i, f)| orientation_error_deg(f.true_orientation, q(i))).sum::<f32>() / s.len() as f32

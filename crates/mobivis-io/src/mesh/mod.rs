@@ -12,6 +12,7 @@
 
 mod accessor;
 mod bezier;
+mod glb_write;
 mod gltf;
 mod obj;
 mod off;
@@ -32,6 +33,7 @@ use crate::source::{file_len, open, read_growing};
 pub use bezier::{
     BezierPatch, bezier_subdivisions_for, evaluate_bezier_patch, read_bezier_patches, tessellate_bezier_patches,
 };
+pub use glb_write::write_glb;
 
 /// How to read a mesh.
 #[derive(Debug, Clone, PartialEq)]
