@@ -37,6 +37,7 @@ pub mod compress;
 pub mod env;
 pub mod gbuffer;
 pub mod lightmap;
+pub mod local_cubemap;
 pub mod metrics;
 pub mod preview;
 pub mod raycast;

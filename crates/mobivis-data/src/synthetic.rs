@@ -531,3 +531,88 @@ mod tests {
         assert_eq!(s.meshes.len(), 12);
     }
 }
+
+/// The built-in scene of the local-cubemap soft shadows (like ARM's demo): a
+/// room with windows and an area light outside.
+#[derive(Debug, Clone)]
+pub struct ShadowRoom {
+    /// What does not move: the room's floor, ceiling and walls (the −Z wall
+    /// with two windows, 2 × 1.4 m openings).
+    pub statics: crate::mesh::Scene,
+    /// What moves: a sphere on the floor in the sunlight (its shadow comes
+    /// from a shadow map, the hybrid's other half). Same materials as
+    /// `statics`.
+    pub dynamics: Vec<crate::mesh::Mesh>,
+    /// Centre of the spherical area light, outside the windows.
+    pub light: Vec3,
+    /// Its radius.
+    pub light_radius: f32,
+    /// The room's box (the local cubemap's proxy geometry).
+    pub bbox: (Vec3, Vec3),
+    /// Where the local cubemap is captured: the room's centre.
+    pub capture: Vec3,
+}
+
+/// [`ShadowRoom`]: an 8 × 3 × 8 m room, floor at y = 0, with two windows in
+/// the −Z wall (`windows == false`: the wall is solid; `open_wall == true`:
+/// there is no −Z wall at all), a light of radius 0.6 at (1.5, 4.5, −9)
+/// shining in, and a sphere of radius 0.5 on the floor in its light.
+pub fn shadow_room(windows: bool, open_wall: bool) -> ShadowRoom {
+    use crate::mesh::{Material, Mesh, Scene};
+    use glam::Vec4;
+    let (lo, hi) = (Vec3::new(-4.0, 0.0, -4.0), Vec3::new(4.0, 3.0, 4.0));
+    let material = |name: &str, c: [f32; 3]| Material {
+        name: name.into(),
+        base_color: Vec4::new(c[0], c[1], c[2], 1.0),
+        metallic: 0.0,
+        roughness: 0.9,
+        ..Material::default()
+    };
+    let materials = vec![
+        material("wall", [0.7, 0.68, 0.64]),
+        material("floor", [0.5, 0.36, 0.22]),
+        material("ceiling", [0.8, 0.8, 0.8]),
+        material("ball", [0.2, 0.35, 0.7]),
+    ];
+    // A rectangle from `o` along `a` and `b`, facing `a × b`.
+    let rect = |name: &str, o: Vec3, a: Vec3, b: Vec3, mat: usize| {
+        let mut m = Mesh::new(name, vec![o, o + a, o + a + b, o + b], vec![0, 1, 2, 0, 2, 3]);
+        m.normals = vec![a.cross(b).normalize(); 4];
+        m.material = Some(mat);
+        m
+    };
+    let (w, h) = (hi.x - lo.x, hi.y - lo.y);
+    let mut meshes = vec![
+        rect("floor", lo, Vec3::new(0.0, 0.0, hi.z - lo.z), Vec3::new(w, 0.0, 0.0), 1),
+        rect("ceiling", Vec3::new(lo.x, hi.y, lo.z), Vec3::new(w, 0.0, 0.0), Vec3::new(0.0, 0.0, hi.z - lo.z), 2),
+        rect("wall +z", Vec3::new(lo.x, lo.y, hi.z), Vec3::new(0.0, h, 0.0), Vec3::new(w, 0.0, 0.0), 0),
+        rect("wall -x", lo, Vec3::new(0.0, h, 0.0), Vec3::new(0.0, 0.0, hi.z - lo.z), 0),
+        rect("wall +x", Vec3::new(hi.x, lo.y, lo.z), Vec3::new(0.0, 0.0, hi.z - lo.z), Vec3::new(0.0, h, 0.0), 0),
+    ];
+    // The −Z wall (facing +Z) in strips around the openings.
+    let wall = |x0: f32, x1: f32, y0: f32, y1: f32| {
+        rect("wall -z", Vec3::new(x0, y0, lo.z), Vec3::new(x1 - x0, 0.0, 0.0), Vec3::new(0.0, y1 - y0, 0.0), 0)
+    };
+    if !open_wall {
+        if windows {
+            let (sill, lintel) = (1.0, 2.4);
+            meshes.push(wall(lo.x, hi.x, lo.y, sill));
+            meshes.push(wall(lo.x, hi.x, lintel, hi.y));
+            for (x0, x1) in [(lo.x, -2.6), (-0.6, 0.6), (2.6, hi.x)] {
+                meshes.push(wall(x0, x1, sill, lintel));
+            }
+        } else {
+            meshes.push(wall(lo.x, hi.x, lo.y, hi.y));
+        }
+    }
+    let mut ball = uv_sphere(Vec3::new(0.9, 0.5, -0.6), 0.5, 16);
+    ball.material = Some(3);
+    ShadowRoom {
+        statics: Scene { meshes, materials, textures: Vec::new() },
+        dynamics: vec![ball],
+        light: Vec3::new(1.5, 4.5, -9.0),
+        light_radius: 0.6,
+        bbox: (lo, hi),
+        capture: Vec3::new(0.0, 1.5, 0.0),
+    }
+}

@@ -47,6 +47,33 @@ pub fn read_ktx2_cubemap(path: &Path) -> Result<Cubemap, IoError> {
     read_ktx2_cubemap_with(path, None)
 }
 
+/// Reads an `R16G16B16A16_SFLOAT` cubemap with its alpha (as
+/// [`crate::write_ktx2_cubemap_rgba`] writes it): the colour, and the alpha
+/// in every channel of a second cubemap.
+pub fn read_ktx2_cubemap_rgba(path: &Path) -> Result<(Cubemap, Cubemap), IoError> {
+    let rgb = read_ktx2_cubemap(path)?;
+    let bytes = open(path)?;
+    let reader =
+        ktx2::Reader::new(&bytes[..]).map_err(|e| IoError::malformed(path, format!("not a valid KTX2 file: {e:?}")))?;
+    if reader.header().format != Some(ktx2::Format::R16G16B16A16_SFLOAT) {
+        return Err(IoError::unsupported(path, "an RGBA cubemap must be R16G16B16A16_SFLOAT"));
+    }
+    let mut levels = Vec::new();
+    for (m, level) in reader.levels().enumerate() {
+        let s = rgb.level_size(m) as usize;
+        let mut faces: [Vec<[f32; 3]>; 6] = Default::default();
+        for (i, face) in faces.iter_mut().enumerate() {
+            *face = level.data[i * s * s * 8..(i + 1) * s * s * 8]
+                .chunks_exact(8)
+                .map(|t| [half::f16::from_le_bytes([t[6], t[7]]).to_f32(); 3])
+                .collect();
+        }
+        levels.push(faces);
+    }
+    let alpha = Cubemap::from_levels(rgb.size(), levels).map_err(|e| IoError::malformed(path, e.to_string()))?;
+    Ok((rgb, alpha))
+}
+
 /// Reads a cubemap with all its mip levels; blocks in the format of `codec`
 /// are decoded with it.
 pub fn read_ktx2_cubemap_with(path: &Path, codec: Option<&dyn BlockCodec>) -> Result<Cubemap, IoError> {

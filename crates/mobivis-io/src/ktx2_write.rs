@@ -279,6 +279,32 @@ pub fn write_ktx2_cubemap(path: &Path, cube: &Cubemap, format: Ktx2Format) -> Re
     Ok(file.len() as u64)
 }
 
+/// Writes an RGBA cubemap as `R16G16B16A16_SFLOAT` KTX2 (all mip levels,
+/// six faces): colour from `rgb`, alpha from channel 0 of `alpha` (a local
+/// cubemap's opacity), which must have the same size and levels.
+pub fn write_ktx2_cubemap_rgba(path: &Path, rgb: &Cubemap, alpha: &Cubemap) -> Result<u64, IoError> {
+    if rgb.size() != alpha.size() || rgb.mip_count() != alpha.mip_count() {
+        return Err(IoError::invalid_argument(path, "colour and alpha cubemaps differ in size or levels"));
+    }
+    let levels: Vec<Vec<u8>> = (0..rgb.mip_count())
+        .map(|m| {
+            let s = rgb.level_size(m) as usize;
+            let mut bytes = Vec::with_capacity(6 * s * s * 8);
+            for face in Face::ALL {
+                for (c, a) in rgb.face(m, face).iter().zip(alpha.face(m, face)) {
+                    for v in [c[0], c[1], c[2], a[0]] {
+                        bytes.extend(pack_f16(v).to_le_bytes());
+                    }
+                }
+            }
+            bytes
+        })
+        .collect();
+    let file = container(Ktx2Format::Rgba16Float, rgb.size(), rgb.size(), 6, &levels);
+    atomic_write(path, &file)?;
+    Ok(file.len() as u64)
+}
+
 /// Writes `cube` (all mip levels, six faces) as a KTX2 cubemap in the block
 /// format of `codec`, each face of each level encoded by
 /// [`BlockCodec::encode`] (levels under one block are padded by the codec);

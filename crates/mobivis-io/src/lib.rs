@@ -138,8 +138,11 @@ pub use capture::{
 pub use env_image::{EnvFormat, EnvReadReport, F16_MAX, read_env_image, read_env_image_with_report};
 pub use environment::{EnvLayout, EnvSource, read_environment, read_environment_with_report};
 pub use error::IoError;
-pub use ktx2_read::{read_ktx2_cubemap, read_ktx2_cubemap_with, read_ktx2_rg16f};
-pub use ktx2_write::{BlockCodec, Ktx2Format, Texels2d, write_ktx2_2d, write_ktx2_cubemap, write_ktx2_cubemap_with};
+pub use ktx2_read::{read_ktx2_cubemap, read_ktx2_cubemap_rgba, read_ktx2_cubemap_with, read_ktx2_rg16f};
+pub use ktx2_write::{
+    BlockCodec, Ktx2Format, Texels2d, write_ktx2_2d, write_ktx2_cubemap, write_ktx2_cubemap_rgba,
+    write_ktx2_cubemap_with,
+};
 pub use mesh::{
     BezierPatch, MeshFormat, MeshOptions, MeshReport, bezier_subdivisions_for, evaluate_bezier_patch,
     read_bezier_patches, read_mesh, read_mesh_with_report, read_mesh_y_up, tessellate_bezier_patches, write_glb,

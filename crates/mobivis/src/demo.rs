@@ -221,6 +221,19 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
         ar.files[0].display(),
         ar.files[1].display()
     );
-    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 7 + algos.len(), out.display());
+    // Soft shadows in the built-in room: the local cubemap against the ray-traced light.
+    let (cube_png, traced_png, psnr, ms_cube, ms_traced) = crate::room::demo(out)?;
+    println!(
+        "{:<16} {:<10} {:>9} {:>9} {:>9.1} {:>10}  {} (CPU; PSNR {psnr:.1} dB vs {}, ray traced in {ms_traced:.0} ms; the moving ball's shadow is the shadow maps' part, not built yet)",
+        "room (shadows)",
+        "cubemap",
+        "320x200",
+        "–",
+        ms_cube,
+        "–",
+        cube_png.display(),
+        traced_png.display()
+    );
+    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 9 + algos.len(), out.display());
     Ok(())
 }

@@ -15,6 +15,7 @@ mod info;
 mod mpr;
 mod outdir;
 mod render;
+mod room;
 mod scene;
 mod serve;
 mod view;
@@ -84,6 +85,8 @@ enum BakeWhat {
     Volume(Box<bake_volume::BakeVolumeArgs>),
     /// Ray-traced ambient occlusion of a model per vertex or on UV1, and on the ground plane it stands on.
     Ao(Box<bake_ao::BakeAoArgs>),
+    /// A static local cubemap of a scene (colour and opacity, tent mip chain) for soft shadows: KTX2 + manifest.json.
+    Cubemap(Box<room::BakeCubemapArgs>),
 }
 
 #[derive(Debug, Subcommand)]
@@ -101,6 +104,9 @@ enum RenderWhat {
     /// AR compositing: a model lit by a captured environment (SH9 + GGX, times its baked AO) over a photograph,
     /// the ground proxy's AO and shadow multiplied onto it (differential rendering).
     Ar(Box<ar::RenderArArgs>),
+    /// A room (the built-in one with windows, or a scene) with its light's soft shadows: ray-traced, or from the
+    /// static local cubemap (on the CPU for now).
+    Room(Box<room::RenderRoomArgs>),
 }
 
 #[derive(Debug, Subcommand)]
@@ -128,12 +134,14 @@ fn main() -> ExitCode {
         Command::Bake { what: BakeWhat::Env(a) } => env::run_bake(&a),
         Command::Bake { what: BakeWhat::Volume(a) } => bake_volume::run(&a),
         Command::Bake { what: BakeWhat::Ao(a) } => bake_ao::run(&a),
+        Command::Bake { what: BakeWhat::Cubemap(a) } => room::run_bake(&a),
         Command::Render { what: RenderWhat::Volume(a) } => render::run(&a),
         Command::Render { what: RenderWhat::Env(a) } => env::run_render(&a),
         Command::Render { what: RenderWhat::Scene(a) } => scene::run_render(&a),
         Command::Render { what: RenderWhat::Ao(a) } => ao::run_render(&a),
         Command::Render { what: RenderWhat::Mpr(a) } => mpr::run(&a),
         Command::Render { what: RenderWhat::Ar(a) } => ar::run(&a),
+        Command::Render { what: RenderWhat::Room(a) } => room::run_render(&a),
         Command::Capture(a) => capture::run(&a),
         Command::Demo { out, size } => demo::run(&out, &size),
         Command::Serve(a) => serve::run(&a),

@@ -306,6 +306,15 @@ fn demo_renders_every_mode_of_both_datasets() {
         .map(|s| s.split('→').filter_map(|d| d.trim().trim_end_matches('°').parse().ok()).collect())
         .unwrap_or_default();
     assert!(degrees.len() == 2 && degrees[1] < 0.5 * degrees[0], "no alignment in: {line}");
+    // The room's soft shadows, from the cubemap and ray traced: both show
+    // the sunlit patch and the shade around it.
+    for name in ["room-cubemap.png", "room-raytraced.png"] {
+        let img = read_png(&dir.join(name));
+        let lum: Vec<u8> = img.pixels().map(|p| p[1]).collect();
+        let (lo, hi) = (lum.iter().min().unwrap(), lum.iter().max().unwrap());
+        assert!(img.dimensions() == (320, 200) && hi - lo > 100, "{name}: {lo}…{hi}");
+        assert!(table.contains(name), "the table lists {name}");
+    }
 }
 
 #[test]
