@@ -45,37 +45,7 @@ use mobivis_data::mesh::Scene;
 use rayon::prelude::*;
 
 use crate::bvh::Bvh;
-
-/// A baked local cubemap: where it was captured, the box it stands for, the
-/// colour and the opacity (alpha in every channel) of the static
-/// environment, each with a full mip chain.
-#[derive(Debug, Clone)]
-pub struct LocalCubemap {
-    /// The capture point.
-    pub position: Vec3,
-    /// The box's lower corner.
-    pub bbox_min: Vec3,
-    /// The box's upper corner.
-    pub bbox_max: Vec3,
-    /// Colour of the first static surface, black through openings.
-    pub colour: Cubemap,
-    /// Opacity: 1 a wall, 0 an opening (mean over the texel).
-    pub alpha: Cubemap,
-}
-
-/// The distance along unit `d` at which a ray from `p` (inside the box, or
-/// on it) leaves the box `lo..hi`; `None` when it never does (a zero
-/// direction, or `p` outside and moving away).
-pub fn box_exit(p: Vec3, d: Vec3, lo: Vec3, hi: Vec3) -> Option<f32> {
-    let mut t = f32::INFINITY;
-    for k in 0..3 {
-        if d[k].abs() > 1e-12 {
-            let far = ((if d[k] > 0.0 { hi[k] } else { lo[k] }) - p[k]) / d[k];
-            t = t.min(far);
-        }
-    }
-    (t.is_finite() && t >= 0.0).then_some(t)
-}
+pub use mobivis_data::local_cubemap::{LocalCubemap, Lookup, box_exit, sample_trilinear, shadow_lod};
 
 /// One BVH per mesh (to know which material a hit is).
 fn mesh_bvhs(scene: &Scene) -> Vec<(Bvh, usize)> {
@@ -201,76 +171,6 @@ pub fn tent_mips(cube: &Cubemap) -> Cubemap {
         s = d;
     }
     Cubemap::from_levels(size, levels).expect("sizes are consistent")
-}
-
-/// Where the lookup of fragment `p` towards a light goes.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Lookup {
-    /// The corrected lookup vector `H − c` (not normalized).
-    pub direction: Vec3,
-    /// Distance from the fragment to `H` along the ray to the light.
-    pub t_hit: f32,
-    /// The mip level of the mip rule (module docs), clamped to the chain.
-    pub lod: f32,
-}
-
-impl LocalCubemap {
-    /// Texels per face side at mip 0.
-    pub fn size(&self) -> u32 {
-        self.alpha.size()
-    }
-
-    /// The corrected lookup of fragment `p` towards a spherical light at
-    /// `light` of radius `radius`; `None` when the ray does not leave the
-    /// box (the fragment is outside it).
-    pub fn lookup(&self, p: Vec3, light: Vec3, radius: f32) -> Option<Lookup> {
-        let to_light = light - p;
-        let dist = to_light.length();
-        if dist <= 0.0 {
-            return None;
-        }
-        let l = to_light / dist;
-        let t_hit = box_exit(p, l, self.bbox_min, self.bbox_max)?;
-        let direction = p + t_hit * l - self.position;
-        let lod = shadow_lod(t_hit, dist, radius, direction, self.size(), self.alpha.mip_count());
-        Some(Lookup { direction, t_hit, lod })
-    }
-
-    /// Visibility of the light from `p` (1 lit, 0 in shadow): one `1 − α`
-    /// fetch along the corrected vector at the mip rule's level,
-    /// trilinear; 1 outside the box.
-    pub fn visibility(&self, p: Vec3, light: Vec3, radius: f32) -> f32 {
-        match self.lookup(p, light, radius) {
-            Some(k) => 1.0 - sample_trilinear(&self.alpha, k.direction, k.lod)[0],
-            None => 1.0,
-        }
-    }
-}
-
-/// The mip rule (module docs): the level whose bilinear footprint (two
-/// texels) at the occluder, `|direction|` from the capture point, spans the light's disc
-/// projected from a fragment `t_hit` before the occluder and `light_dist`
-/// from a light of radius `radius`.
-pub fn shadow_lod(t_hit: f32, light_dist: f32, radius: f32, direction: Vec3, size: u32, mips: usize) -> f32 {
-    let r = t_hit * radius / light_dist.max(1e-6);
-    let d = direction.length().max(1e-6);
-    let m = (direction / d).abs().max_element();
-    let texel = 2.0 / size.max(1) as f32 * m * m;
-    (r / (texel * d)).max(1.0).log2().clamp(0.0, mips.saturating_sub(1) as f32)
-}
-
-/// Trilinear lookup of `cube` along `d` at fractional level `lod`.
-pub fn sample_trilinear(cube: &Cubemap, d: Vec3, lod: f32) -> [f32; 3] {
-    let top = cube.mip_count().saturating_sub(1);
-    let lod = lod.clamp(0.0, top as f32);
-    let m0 = lod.floor() as usize;
-    let f = lod - m0 as f32;
-    let a = cube.sample(m0, d);
-    if f == 0.0 || m0 == top {
-        return a;
-    }
-    let b = cube.sample(m0 + 1, d);
-    [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * f)
 }
 
 /// The ray-traced reference: the fraction of a spherical light (centre

@@ -20,6 +20,7 @@ pub mod capture;
 pub mod env;
 pub mod gbuffer;
 pub mod gpu_volume;
+pub mod local_cubemap;
 pub mod mesh;
 pub mod quality;
 pub mod slices;

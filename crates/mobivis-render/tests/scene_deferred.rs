@@ -87,6 +87,7 @@ fn deferred_matches_forward_on_every_layout() {
         let points = [mobivis_render::scene::PointLight {
             position: b.center() + Vec3::new(-0.3, 0.6, 0.5) * b.size().length(),
             intensity: Vec3::new(1.5, 1.0, 0.6) * b.size().length_squared() * 0.5,
+            radius: 0.0,
         }];
         let forward = r.pipelines(&gpu, ShadingPath::Forward).unwrap();
         let frame = SceneFrame { view, lights: &lights, points: &points, tonemap: ToneMap::Aces, exposure: 1.0 };

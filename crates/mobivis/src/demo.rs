@@ -222,9 +222,9 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
         ar.files[1].display()
     );
     // Soft shadows in the built-in room: the local cubemap against the ray-traced light.
-    let (cube_png, traced_png, psnr, ms_cube, ms_traced) = crate::room::demo(out)?;
+    let (cube_png, traced_png, ms_cube, ms_traced) = crate::room::demo(&gpu, out)?;
     println!(
-        "{:<16} {:<10} {:>9} {:>9} {:>9.1} {:>10}  {} (CPU; PSNR {psnr:.1} dB vs {}, ray traced in {ms_traced:.0} ms; the moving ball's shadow is the shadow maps' part, not built yet)",
+        "{:<16} {:<10} {:>9} {:>9} {:>9.1} {:>10}  {} (local cubemap on the GPU; {} ray traced on the CPU in {ms_traced:.0} ms; the moving ball's shadow is the shadow maps' part, not built yet)",
         "room (shadows)",
         "cubemap",
         "320x200",

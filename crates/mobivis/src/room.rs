@@ -163,11 +163,14 @@ pub(crate) struct RenderRoomArgs {
     /// The light's radius (default 0.6 for the room, 3 % of the scene's diagonal otherwise).
     #[arg(long)]
     pub(crate) light_radius: Option<f32>,
-    /// Shadows: raytraced (the reference, many rays per pixel against every mesh) or cubemap (one corrected fetch
-    /// of the static local cubemap, softened by the mip rule). These renders run on the CPU; the GPU pass and
-    /// pcf, pcss and hybrid are not built yet.
+    /// Shadows: cubemap (one corrected fetch of the static local cubemap per pixel, softened by the mip rule, on
+    /// the GPU in the deferred lighting pass) or raytraced (the reference on the CPU, many rays per pixel against
+    /// every mesh); pcf, pcss and hybrid are not built yet.
     #[arg(long, default_value = "cubemap")]
     pub(crate) shadows: String,
+    /// Render the cubemap's shadows with the CPU twin of the lookup instead of the GPU.
+    #[arg(long)]
+    pub(crate) cpu: bool,
     /// A `bake cubemap` folder to use (default: baked now, 256², at the scene's capture point).
     #[arg(long, value_name = "DIR")]
     pub(crate) cubemap: Option<PathBuf>,
@@ -186,17 +189,17 @@ pub(crate) struct RenderRoomArgs {
 }
 
 /// The room showcase of `mobivis demo`: the built-in room's soft shadows
-/// from its local cubemap (baked now, 128²) and ray traced (64 rays per
-/// pixel), on the CPU, 320 × 200: the two files, their PSNR and the
-/// milliseconds of each render.
-pub(crate) fn demo(out: &std::path::Path) -> Result<(PathBuf, PathBuf, f64, f64, f64)> {
+/// from its local cubemap (baked now, 128²) on the GPU, and ray traced (64
+/// rays per pixel) on the CPU, 320 × 200: the two files and the
+/// milliseconds of each render (the GPU's with its pipelines and upload).
+pub(crate) fn demo(gpu: &mobivis_gpu::Gpu, out: &std::path::Path) -> Result<(PathBuf, PathBuf, f64, f64)> {
     let room = load(&None)?;
     let view = room_view(&room);
     let tracer = SceneTracer::new(&room.statics, &room.dynamics);
     let cube = bake_local_cubemap(&room.statics, room.capture, room.bbox, 128);
     let (w, h) = (320, 200);
     let t = Instant::now();
-    let (a, _) = render_room_cpu(&tracer, &view, &CpuShadows::Cubemap(&cube), w, h);
+    let a = render_room_gpu(gpu, &room, &view, &cube, w, h)?;
     let ms_cube = t.elapsed().as_secs_f64() * 1e3;
     let occ = occluders(&room.statics, &room.dynamics);
     let t = Instant::now();
@@ -205,7 +208,7 @@ pub(crate) fn demo(out: &std::path::Path) -> Result<(PathBuf, PathBuf, f64, f64,
     let (fa, fb) = (out.join("room-cubemap.png"), out.join("room-raytraced.png"));
     mobivis_io::write_png(&fa, w, h, &a)?;
     mobivis_io::write_png(&fb, w, h, &b)?;
-    Ok((fa, fb, mobivis_bake::metrics::psnr_rgb8(&a, &b), ms_cube, ms_traced))
+    Ok((fa, fb, ms_cube, ms_traced))
 }
 
 /// The camera of `render room`: from near the +Z wall towards the −Z one,
@@ -275,20 +278,26 @@ pub(crate) fn run_render(a: &RenderRoomArgs) -> Result<()> {
     let view = room_view(&room);
     let tracer = SceneTracer::new(&room.statics, &room.dynamics);
     let t = Instant::now();
-    let (px, _) = if a.shadows == "raytraced" {
+    let (px, on) = if a.shadows == "raytraced" {
         let occ = occluders(&room.statics, &room.dynamics);
-        render_room_cpu(&tracer, &view, &CpuShadows::RayTraced { occluders: &occ, rays: a.rays }, w, h)
+        (render_room_cpu(&tracer, &view, &CpuShadows::RayTraced { occluders: &occ, rays: a.rays }, w, h).0, "CPU")
     } else {
         let cube = match &a.cubemap {
             Some(dir) => read_cubemap(dir)?,
             None => bake_local_cubemap(&room.statics, room.capture, room.bbox, 256),
         };
-        render_room_cpu(&tracer, &view, &CpuShadows::Cubemap(&cube), w, h)
+        if a.cpu {
+            (render_room_cpu(&tracer, &view, &CpuShadows::Cubemap(&cube), w, h).0, "CPU")
+        } else {
+            let gpu = mobivis_gpu::Gpu::from_env()?;
+            let px = render_room_gpu(&gpu, &room, &view, &cube, w, h)?;
+            (px, "GPU, deferred metallic128")
+        }
     };
     let ms = t.elapsed().as_secs_f64() * 1e3;
     mobivis_io::write_png(&a.output, w, h, &px)?;
     println!(
-        "{}: {w}×{h}, {} shadows of a light r = {} at {} (CPU) in {ms:.0} ms → {}",
+        "{}: {w}×{h}, {} shadows of a light r = {} at {} ({on}) in {ms:.0} ms → {}",
         room.name,
         a.shadows,
         room.light_radius,
@@ -296,4 +305,53 @@ pub(crate) fn run_render(a: &RenderRoomArgs) -> Result<()> {
         a.output.display()
     );
     Ok(())
+}
+
+/// The room on the GPU: every mesh (static and moving) through the
+/// deferred metallic128 path, the spherical light as a point light of its
+/// radius shadowed by the local cubemap, the fill light as a constant
+/// environment (the CPU renders' shading, plus GGX specular).
+fn render_room_gpu(
+    gpu: &mobivis_gpu::Gpu,
+    room: &RoomScene,
+    view: &RoomView,
+    cube: &LocalCubemap,
+    w: u32,
+    h: u32,
+) -> Result<Vec<u8>> {
+    use mobivis_render::scene::{PointLight, SceneFrame, SceneRenderer, SceneView, ShadingPath, ToneMap};
+    let mut scene = room.statics.clone();
+    scene.meshes.extend(room.dynamics.iter().cloned());
+    let env = constant_environment(view.ambient / std::f32::consts::PI);
+    let mut r = SceneRenderer::new(gpu, &scene, Some(&env))?;
+    r.set_local_cubemap(gpu, cube)?;
+    let path = ShadingPath::Deferred {
+        layout: mobivis_data::GBufferLayout::Metallic128,
+        normals: mobivis_data::NormalEncoding::Oct,
+    };
+    let pipes = r.pipelines(gpu, path)?;
+    let points =
+        [PointLight { position: view.light, intensity: Vec3::splat(view.intensity), radius: view.light_radius }];
+    let sv = SceneView {
+        eye: view.eye,
+        target: view.target,
+        up: Vec3::Y,
+        fov_y_deg: view.fov_y_deg,
+        near: 0.05,
+        far: 1000.0,
+    };
+    let frame = SceneFrame { view: sv, lights: &[], points: &points, tonemap: ToneMap::None, exposure: 1.0 };
+    Ok(r.render(gpu, &pipes, &frame, w, h)?)
+}
+
+/// A constant environment of radiance `l` (irradiance `π·l` everywhere),
+/// baked small on the CPU.
+fn constant_environment(l: f32) -> mobivis_render::scene::SceneEnvironment {
+    use mobivis_bake::env as cpu;
+    let cube = cpu::build_mips(&mobivis_data::Cubemap::from_fn(16, |_| [l; 3]));
+    mobivis_render::scene::SceneEnvironment {
+        sh9: cpu::project_sh9(&cube),
+        ggx: cpu::ggx_prefilter(&cube, 16, 3, 16),
+        dfg: (32, cpu::dfg_lut(32, 64)),
+    }
 }

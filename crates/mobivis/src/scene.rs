@@ -247,7 +247,11 @@ pub(crate) fn prepare(gpu: &Gpu, a: &SceneArgs, scene: &Scene) -> Result<Prepare
         if color.min_element() < 0.0 {
             return Err(bad(format!("--point-light '{s}': the intensity must not be negative")));
         }
-        points.push(mobivis_render::scene::PointLight { position: Vec3::new(v[0], v[1], v[2]), intensity: color });
+        points.push(mobivis_render::scene::PointLight {
+            position: Vec3::new(v[0], v[1], v[2]),
+            intensity: color,
+            radius: 0.0,
+        });
     }
     if lights.len() + points.len() > 4 {
         return Err(bad("at most 4 lights: the key light (unless --no-sun) and up to 3 or 4 --point-light"));

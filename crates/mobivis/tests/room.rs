@@ -59,13 +59,25 @@ fn bake_cubemap_and_render_room_against_the_reference() {
         assert!(o.status.success(), "{name}: {}", stderr(&o));
         read_rgba(&out)
     };
-    let cubemap = render("cubemap", &["--shadows", "cubemap", "--cubemap", cube.to_str().unwrap()]);
+    let cubemap = render("cubemap", &["--shadows", "cubemap", "--cpu", "--cubemap", cube.to_str().unwrap()]);
     let traced = render("traced", &["--shadows", "raytraced", "--rays", "64"]);
     // No shadows at all: a light inside the room, no occluder between it and the floor.
-    let unshadowed = render("unshadowed", &["--shadows", "cubemap", "--light", "0,2.9,0", "--light-radius", "0.05"]);
+    let unshadowed =
+        render("unshadowed", &["--shadows", "cubemap", "--cpu", "--light", "0,2.9,0", "--light-radius", "0.05"]);
     let (good, bad) = (psnr(&cubemap, &traced), psnr(&unshadowed, &traced));
     eprintln!("cubemap vs ray-traced {good:.1} dB; unshadowed vs ray-traced {bad:.1} dB");
     assert!(good > 30.0 && good > bad + 10.0, "cubemap {good:.1} dB, unshadowed {bad:.1} dB");
+    // The GPU's render (deferred, GGX specular on top of the same diffuse
+    // light) against the CPU twin's, on the floor (the lower 40 % of rows;
+    // the windows show the environment on the GPU, a sky on the CPU).
+    if mobivis_gpu::test_gpu().is_none() {
+        return;
+    }
+    let gpu = render("gpu", &["--shadows", "cubemap", "--cubemap", cube.to_str().unwrap()]);
+    let floor = |img: &image::RgbaImage| image::imageops::crop_imm(img, 0, 36, 96, 24).to_image();
+    let (on_floor, off) = (psnr(&floor(&gpu), &floor(&cubemap)), psnr(&floor(&unshadowed), &floor(&cubemap)));
+    eprintln!("GPU vs CPU twin on the floor {on_floor:.1} dB (unshadowed {off:.1} dB)");
+    assert!(on_floor > 25.0 && on_floor > off + 8.0, "GPU {on_floor:.1} dB, unshadowed {off:.1} dB");
 }
 
 #[test]

@@ -69,13 +69,26 @@ fn rgba16f_texture(
 }
 
 impl GpuCubemap {
-    /// Uploads every level of `cube` as RGBA16F.
+    /// Uploads every level of `cube` as RGBA16F (alpha 1).
     pub fn upload(gpu: &Gpu, cube: &Cubemap) -> Result<Self, GpuError> {
+        Self::upload_with(gpu, cube, None, "environment source")
+    }
+
+    /// Uploads every level of `rgb` as RGBA16F with the alpha of channel 0
+    /// of `alpha` (a local cubemap's opacity; same size and levels).
+    pub fn upload_rgba(gpu: &Gpu, rgb: &Cubemap, alpha: &Cubemap) -> Result<Self, GpuError> {
+        if rgb.size() != alpha.size() || rgb.mip_count() != alpha.mip_count() {
+            return Err(GpuError::Unsupported("colour and alpha cubemaps differ in size or levels".into()));
+        }
+        Self::upload_with(gpu, rgb, Some(alpha), "local cubemap")
+    }
+
+    fn upload_with(gpu: &Gpu, cube: &Cubemap, alpha: Option<&Cubemap>, label: &str) -> Result<Self, GpuError> {
         let size = cube.size();
         let mips = cube.mip_count() as u32;
         let texture = rgba16f_texture(
             gpu,
-            "environment source",
+            label,
             size,
             6,
             mips,
@@ -84,10 +97,12 @@ impl GpuCubemap {
         for m in 0..mips {
             let s = cube.level_size(m as usize);
             for face in Face::ALL {
+                let a = alpha.map(|a| a.face(m as usize, face));
                 let texels: Vec<half::f16> = cube
                     .face(m as usize, face)
                     .iter()
-                    .flat_map(|p| [p[0], p[1], p[2], 1.0])
+                    .enumerate()
+                    .flat_map(|(i, p)| [p[0], p[1], p[2], a.map_or(1.0, |a| a[i][0])])
                     .map(|v| half::f16::from_f32(v.clamp(0.0, 65504.0)))
                     .collect();
                 gpu.queue.write_texture(
@@ -104,7 +119,7 @@ impl GpuCubemap {
             }
         }
         let view = texture.create_view(&wgpu::TextureViewDescriptor {
-            label: Some("environment source cube view"),
+            label: Some(&format!("{label} cube view")),
             dimension: Some(wgpu::TextureViewDimension::Cube),
             ..Default::default()
         });

@@ -10,6 +10,7 @@ use glam::{Mat4, Vec3};
 use mobivis_data::Cubemap;
 use mobivis_data::Sh9;
 use mobivis_data::gbuffer::{Attachment, GBufferLayout, NormalEncoding, TargetFormat};
+use mobivis_data::local_cubemap::LocalCubemap;
 use mobivis_data::mesh::{Aabb, Lightmap, Scene, Texture};
 use mobivis_gpu::{Gpu, GpuError, OffscreenTarget, wgpu};
 
@@ -122,6 +123,9 @@ pub struct PointLight {
     pub position: Vec3,
     /// Irradiance on a surface facing it at distance 1, linear RGB.
     pub intensity: Vec3,
+    /// Radius of the spherical light (0: a point): how soft the shadows of a
+    /// local cubemap ([`SceneRenderer::set_local_cubemap`]) are.
+    pub radius: f32,
 }
 
 /// Tone mapping merged into the shading pass.
@@ -257,6 +261,14 @@ pub struct SceneRenderer {
     pub(crate) frame_layout: wgpu::BindGroupLayout,
     frame_buffer: wgpu::Buffer,
     pub(crate) frame_group: wgpu::BindGroup,
+    /// What the frame group binds, kept to rebuild it with a local cubemap.
+    ggx_view: wgpu::TextureView,
+    dfg_view: wgpu::TextureView,
+    env_sampler: wgpu::Sampler,
+    /// The local cubemap of soft shadows (a 1² stand-in until one is set)
+    /// and, once set, its uniform words.
+    shadow_cube: GpuCubemap,
+    shadow: Option<[f32; 12]>,
     irradiance: Sh9,
     ggx_mips: u32,
     has_env: bool,
@@ -317,6 +329,31 @@ fn buffer(gpu: &Gpu, label: &str, bytes: &[u8], usage: wgpu::BufferUsages) -> Re
         padded.resize(padded.len().next_multiple_of(4).max(4), 0);
         gpu.queue.write_buffer(&b, 0, &padded);
         b
+    })
+}
+
+/// Bytes of the frame uniform (`Frame` in shade.wgsl).
+const FRAME_BYTES: usize = 624;
+
+/// The frame group: the uniform, the GGX cube, the DFG table, the local
+/// cubemap of shadows, and the environment sampler.
+fn frame_bind_group(
+    gpu: &Gpu,
+    layout: &wgpu::BindGroupLayout,
+    uniform: &wgpu::Buffer,
+    [ggx, dfg, shadow]: [&wgpu::TextureView; 3],
+    sampler: &wgpu::Sampler,
+) -> wgpu::BindGroup {
+    gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("scene frame group"),
+        layout,
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(ggx) },
+            wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(dfg) },
+            wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(sampler) },
+            wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(shadow) },
+        ],
     })
 }
 
@@ -518,6 +555,7 @@ impl SceneRenderer {
                 entry(1, frag, tex_ty(wgpu::TextureViewDimension::Cube, true)),
                 entry(2, frag, tex_ty(wgpu::TextureViewDimension::D2, true)),
                 entry(3, frag, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)),
+                entry(4, frag, tex_ty(wgpu::TextureViewDimension::Cube, true)),
             ],
         });
         let material_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -534,7 +572,7 @@ impl SceneRenderer {
                 entry(8, frag, UNIFORM),
             ],
         });
-        let frame_buffer = buffer(gpu, "scene frame uniform", &[0u8; 576], wgpu::BufferUsages::UNIFORM)?;
+        let frame_buffer = buffer(gpu, "scene frame uniform", &[0u8; FRAME_BYTES], wgpu::BufferUsages::UNIFORM)?;
         // The environment (or 1×1 stand-ins).
         let (ggx_view, ggx_mips) = match env {
             Some(e) => {
@@ -568,16 +606,14 @@ impl SceneRenderer {
             mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
-        let frame_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("scene frame group"),
-            layout: &frame_layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: frame_buffer.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&ggx_view) },
-                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&dfg_view) },
-                wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(&env_sampler) },
-            ],
-        });
+        let shadow_cube = GpuCubemap::upload(gpu, &Cubemap::from_fn(1, |_| [0.0; 3]))?;
+        let frame_group = frame_bind_group(
+            gpu,
+            &frame_layout,
+            &frame_buffer,
+            [&ggx_view, &dfg_view, &shadow_cube.view],
+            &env_sampler,
+        );
         // Textures and materials.
         let views: Vec<wgpu::TextureView> = scene
             .textures
@@ -731,12 +767,48 @@ impl SceneRenderer {
             frame_layout,
             frame_buffer,
             frame_group,
+            ggx_view,
+            dfg_view,
+            env_sampler,
+            shadow_cube,
+            shadow: None,
             irradiance,
             ggx_mips,
             has_env: env.is_some(),
             background: true,
             triangles,
         })
+    }
+
+    /// Shadows every point light with a static local cubemap (Bala & Lopez
+    /// Mendez 2016; the lookup of [`mobivis_data::local_cubemap`]): one
+    /// corrected fetch per light per pixel, in the forward and the deferred
+    /// lighting pass alike, softened by the light's radius.
+    pub fn set_local_cubemap(&mut self, gpu: &Gpu, cube: &LocalCubemap) -> Result<(), GpuError> {
+        self.shadow_cube = GpuCubemap::upload_rgba(gpu, &cube.colour, &cube.alpha)?;
+        let (lo, hi, c) = (cube.bbox_min, cube.bbox_max, cube.position);
+        self.shadow = Some([
+            lo.x,
+            lo.y,
+            lo.z,
+            1.0,
+            hi.x,
+            hi.y,
+            hi.z,
+            cube.alpha.size() as f32,
+            c.x,
+            c.y,
+            c.z,
+            cube.alpha.mip_count() as f32,
+        ]);
+        self.frame_group = frame_bind_group(
+            gpu,
+            &self.frame_layout,
+            &self.frame_buffer,
+            [&self.ggx_view, &self.dfg_view, &self.shadow_cube.view],
+            &self.env_sampler,
+        );
+        gpu.check("local cubemap upload")
     }
 
     /// Creates the pipelines of `path` (fails with [`GpuError::Unsupported`]
@@ -976,7 +1048,7 @@ impl SceneRenderer {
         let aspect = w as f32 / h as f32;
         let proj = view.projection(aspect);
         let v = view.view_matrix();
-        let mut u: Vec<f32> = Vec::with_capacity(144);
+        let mut u: Vec<f32> = Vec::with_capacity(FRAME_BYTES / 4);
         for m in [proj * v, v, v.inverse(), proj.inverse()] {
             u.extend(m.to_cols_array());
         }
@@ -991,22 +1063,24 @@ impl SceneRenderer {
         for c in &self.irradiance.coeffs {
             u.extend([c[0], c[1], c[2], 0.0]);
         }
-        let slots: Vec<([f32; 4], Vec3)> = lights
+        let slots: Vec<([f32; 4], Vec3, f32)> = lights
             .iter()
             .map(|l| {
                 let d = l.direction.normalize_or_zero();
                 ([d.x, d.y, d.z, 0.0], l.color)
             })
-            .chain(points.iter().map(|p| ([p.position.x, p.position.y, p.position.z, 1.0], p.intensity)))
-            .chain(std::iter::repeat(([0.0; 4], Vec3::ZERO)))
+            .map(|(d, c)| (d, c, 0.0))
+            .chain(points.iter().map(|p| ([p.position.x, p.position.y, p.position.z, 1.0], p.intensity, p.radius)))
+            .chain(std::iter::repeat(([0.0; 4], Vec3::ZERO, 0.0)))
             .take(4)
             .collect();
-        for (d, _) in &slots {
+        for (d, _, _) in &slots {
             u.extend(d);
         }
-        for (_, c) in &slots {
-            u.extend([c.x, c.y, c.z, 0.0]);
+        for (_, c, r) in &slots {
+            u.extend([c.x, c.y, c.z, *r]);
         }
+        u.extend(self.shadow.unwrap_or([0.0; 12]));
         gpu.queue.write_buffer(&self.frame_buffer, 0, bytemuck::cast_slice(&u));
     }
 

@@ -22,15 +22,22 @@ struct Frame {
     sh: array<vec4<f32>, 9>,
     // directional lights: direction towards the light, w = 0; point lights:
     // position, w = 1. Colours (irradiance at normal incidence, or intensity
-    // for points: irradiance at distance 1) in the next array.
+    // for points: irradiance at distance 1) in the next array, w = a point
+    // light's radius.
     light_dir: array<vec4<f32>, 4>,
     light_color: array<vec4<f32>, 4>,
+    // The local cubemap of shadows: box min (w = 1 when bound), box max
+    // (w = face size at mip 0), capture point (w = mip count).
+    shadow_min: vec4<f32>,
+    shadow_max: vec4<f32>,
+    shadow_capture: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var env_ggx: texture_cube<f32>;
 @group(0) @binding(2) var env_dfg: texture_2d<f32>;
 @group(0) @binding(3) var env_sampler: sampler;
+@group(0) @binding(4) var shadow_cube: texture_cube<f32>;
 
 fn sh_irradiance(n: vec3<f32>) -> vec3<f32> {
     let x = n.x;
@@ -66,6 +73,35 @@ fn f_schlick(f0: vec3<f32>, voh: f32) -> vec3<f32> {
     return f0 + (vec3<f32>(1.0) - f0) * f;
 }
 
+// Visibility of a spherical light at `light` of `radius` from `p` through
+// the static local cubemap (mobivis_data::local_cubemap, its CPU twin): the
+// ray towards the light leaves the box at H; one fetch of 1 − alpha along
+// H − capture at the mip whose bilinear footprint spans the light's disc
+// projected onto the occluder. 1 outside the box.
+fn local_shadow(p: vec3<f32>, light: vec3<f32>, radius: f32) -> f32 {
+    let to = light - p;
+    let dist = length(to);
+    if (dist <= 0.0) {
+        return 1.0;
+    }
+    let l = to / dist;
+    let far = select(frame.shadow_min.xyz, frame.shadow_max.xyz, l > vec3<f32>(0.0));
+    let flat_axis = abs(l) <= vec3<f32>(1e-12);
+    let t3 = select((far - p) / select(l, vec3<f32>(1.0), flat_axis), vec3<f32>(3e38), flat_axis);
+    let t_hit = min(t3.x, min(t3.y, t3.z));
+    if (t_hit < 0.0 || t_hit > 1e38) {
+        return 1.0;
+    }
+    let dir = p + t_hit * l - frame.shadow_capture.xyz;
+    let d = max(length(dir), 1e-6);
+    let a = abs(dir) / d;
+    let m = max(a.x, max(a.y, a.z));
+    let texel = 2.0 / frame.shadow_max.w * m * m;
+    let r = t_hit * radius / max(dist, 1e-6);
+    let lod = clamp(log2(max(r / (texel * d), 1.0)), 0.0, frame.shadow_capture.w - 1.0);
+    return 1.0 - textureSampleLevel(shadow_cube, env_sampler, dir, lod).a;
+}
+
 // Linear HDR radiance leaving the surface at `p` (world) towards `v` (unit, world).
 fn shade(s: Shading, p: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
     let n = s.normal;
@@ -96,6 +132,9 @@ fn shade(s: Shading, p: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
             let d = frame.light_dir[i].xyz - p;
             lc = lc / max(dot(d, d), 1e-8);
             l = normalize(d);
+            if (frame.shadow_min.w > 0.5) {
+                lc = lc * local_shadow(p, frame.light_dir[i].xyz, frame.light_color[i].w);
+            }
         }
         let nol = dot(n, l);
         if (nol <= 0.0) {

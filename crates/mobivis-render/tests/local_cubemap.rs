@@ -1,0 +1,91 @@
+//! The GPU's local-cubemap shadows against their CPU twin
+//! (`mobivis_data::local_cubemap`): the built-in room rendered with and
+//! without the cubemap; their ratio is the light's visibility per pixel,
+//! which must match the CPU lookup at the surface point the pixel shows,
+//! forward and deferred alike.
+
+use glam::Vec3;
+use mobivis_bake::local_cubemap::{SceneTracer, bake_local_cubemap};
+use mobivis_data::gbuffer::{GBufferLayout, NormalEncoding};
+use mobivis_gpu::test_gpu;
+use mobivis_render::scene::{PointLight, SceneFrame, SceneRenderer, SceneView, ShadingPath, ToneMap};
+
+const W: u32 = 160;
+const H: u32 = 100;
+
+fn srgb_to_linear(c: u8) -> f32 {
+    let v = c as f32 / 255.0;
+    if v <= 0.04045 { v / 12.92 } else { ((v + 0.055) / 1.055).powf(2.4) }
+}
+
+#[test]
+fn gpu_lookup_matches_the_cpu_twin() {
+    let Some(gpu) = test_gpu() else { return };
+    let room = mobivis_data::synthetic::shadow_room(true, false);
+    let cube = bake_local_cubemap(&room.statics, room.capture, room.bbox, 64);
+    let view = SceneView {
+        eye: Vec3::new(0.4, 1.8, 3.4),
+        target: Vec3::new(0.0, 0.6, -1.2),
+        up: Vec3::Y,
+        fov_y_deg: 60.0,
+        near: 0.05,
+        far: 100.0,
+    };
+    // Dim enough that nothing clips: the ratio of the two renders is then
+    // the visibility.
+    let points = [PointLight {
+        position: room.light,
+        intensity: Vec3::splat(0.5 * (room.light - room.capture).length_squared()),
+        radius: room.light_radius,
+    }];
+    let frame = SceneFrame { view, lights: &[], points: &points, tonemap: ToneMap::None, exposure: 1.0 };
+    let plain = SceneRenderer::new(&gpu, &room.statics, None).unwrap();
+    let mut shadowed = SceneRenderer::new(&gpu, &room.statics, None).unwrap();
+    shadowed.set_local_cubemap(&gpu, &cube).unwrap();
+    // The CPU twin at the surface point behind each pixel centre.
+    let tracer = SceneTracer::new(&room.statics, &[]);
+    let fwd = (view.target - view.eye).normalize();
+    let right = fwd.cross(Vec3::Y).normalize();
+    let up = right.cross(fwd);
+    let tan = (view.fov_y_deg.to_radians() * 0.5).tan();
+    let want: Vec<Option<f32>> = (0..W * H)
+        .map(|i| {
+            let (x, y) = ((i % W) as f32 + 0.5, (i / W) as f32 + 0.5);
+            let d = (fwd
+                + right * ((2.0 * x / W as f32 - 1.0) * tan * W as f32 / H as f32)
+                + up * ((1.0 - 2.0 * y / H as f32) * tan))
+                .normalize();
+            let (t, _, _) = tracer.nearest(view.eye, d)?;
+            Some(cube.visibility(view.eye + t * d, room.light, room.light_radius))
+        })
+        .collect();
+    for path in [
+        ShadingPath::Forward,
+        ShadingPath::Deferred { layout: GBufferLayout::Metallic128, normals: NormalEncoding::Oct },
+    ] {
+        let (pa, pb) = (plain.pipelines(&gpu, path).unwrap(), shadowed.pipelines(&gpu, path).unwrap());
+        let a = plain.render(&gpu, &pa, &frame, W, H).unwrap();
+        let b = shadowed.render(&gpu, &pb, &frame, W, H).unwrap();
+        let mut errs = Vec::new();
+        let (mut lit, mut dark) = (0, 0);
+        for (i, w) in want.iter().enumerate() {
+            let (Some(w), true) = (w, a[4 * i + 1] > 60) else { continue };
+            let ratio = srgb_to_linear(b[4 * i + 1]) / srgb_to_linear(a[4 * i + 1]);
+            errs.push((ratio - w).abs());
+            if *w > 0.9 {
+                lit += 1;
+            } else if *w < 0.1 {
+                dark += 1;
+            }
+        }
+        errs.sort_by(f32::total_cmp);
+        let mean = errs.iter().sum::<f32>() / errs.len() as f32;
+        let p95 = errs[errs.len() * 95 / 100];
+        println!(
+            "{path}: {} pixels ({lit} lit, {dark} shadowed): |GPU − CPU| mean {mean:.4}, p95 {p95:.4}",
+            errs.len()
+        );
+        assert!(lit > 200 && dark > 200, "{path}: the view must show light and shadow ({lit} lit, {dark} dark)");
+        assert!(mean < 0.01 && p95 < 0.05, "{path}: |GPU − CPU| mean {mean}, p95 {p95}");
+    }
+}
