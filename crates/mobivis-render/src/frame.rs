@@ -23,7 +23,9 @@
 //!    attachments in use) and a depth buffer (transient where it is not read
 //!    back); emissive and lightmapped diffuse go into the light accumulation;
 //! 2. **lighting** — one fullscreen triangle: position from depth, SH9 +
-//!    GGX split-sum IBL, the lights, tone mapping and sRGB encoding into the
+//!    GGX split-sum IBL, the lights (point lights shadowed by the static
+//!    local cubemap when one is set: one fetch per light per pixel, no pass
+//!    of its own), tone mapping and sRGB encoding into the
 //!    RGBA8 target (`fat`: into an RGBA16F buffer, then
 //! 3. **tonemap** — the naive pipeline's separate tone-mapping pass).
 //!
