@@ -18,6 +18,11 @@ struct Node {
     count: u32,
 }
 
+/// The corners of every whole triangle of `m`.
+pub fn mesh_triangles(m: &mobivis_data::Mesh) -> impl Iterator<Item = [Vec3; 3]> + '_ {
+    m.indices.chunks_exact(3).map(|t| [0, 1, 2].map(|k| m.positions[t[k] as usize]))
+}
+
 /// Triangles in a hierarchy of boxes.
 #[derive(Debug, Clone)]
 pub struct Bvh {

@@ -65,13 +65,7 @@ impl Default for LightmapOptions {
 
 /// The scene's triangles (all meshes) for ray casting.
 pub fn scene_bvh(scene: &Scene) -> Bvh {
-    let mut tris = Vec::with_capacity(scene.triangle_count() as usize);
-    for m in &scene.meshes {
-        for t in m.indices.chunks_exact(3) {
-            tris.push([0, 1, 2].map(|k| m.positions[t[k] as usize]));
-        }
-    }
-    Bvh::new(tris)
+    Bvh::new(scene.meshes.iter().flat_map(crate::bvh::mesh_triangles).collect())
 }
 
 /// What the irradiance estimate of a point needs: the scene's triangles,
@@ -176,17 +170,19 @@ pub fn generate_uv1(m: &mobivis_data::Mesh, size: u32, padding: u32) -> Result<m
     }
     let out =
         atlas.meshes.into_iter().next().ok_or_else(|| format!("mesh '{}': the unwrap returned no mesh", m.name))?;
-    let pick = |v: &uvunwrap::OutputVertex| v.xref as usize;
-    let copy = |a: &Option<Vec<glam::Vec2>>| a.as_ref().map(|a| out.vertices.iter().map(|v| a[pick(v)]).collect());
+    // Every attribute of the new vertices, from the input vertex each came from.
+    fn remap<T: Copy>(a: &[T], out: &uvunwrap::OutputMesh) -> Vec<T> {
+        out.vertices.iter().map(|v| a[v.xref as usize]).collect()
+    }
     let aspect = atlas.height as f32 / atlas.width.max(1) as f32;
     Ok(mobivis_data::Mesh {
         name: m.name.clone(),
-        positions: out.vertices.iter().map(|v| m.positions[pick(v)]).collect(),
-        normals: out.vertices.iter().filter_map(|v| m.normals.get(pick(v)).copied()).collect(),
-        tangents: m.tangents.as_ref().map(|t| out.vertices.iter().map(|v| t[pick(v)]).collect()),
-        uv0: copy(&m.uv0),
+        positions: remap(&m.positions, &out),
+        normals: if m.normals.len() == m.positions.len() { remap(&m.normals, &out) } else { Vec::new() },
+        tangents: m.tangents.as_deref().map(|t| remap(t, &out)),
+        uv0: m.uv0.as_deref().map(|u| remap(u, &out)),
         uv1: Some(out.vertices.iter().map(|v| Vec2::new(v.uv[0], v.uv[1] * aspect)).collect()),
-        colors: m.colors.as_ref().map(|c| out.vertices.iter().map(|v| c[pick(v)]).collect()),
+        colors: m.colors.as_deref().map(|c| remap(c, &out)),
         indices: out.indices,
         material: m.material,
     })

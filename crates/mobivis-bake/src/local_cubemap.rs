@@ -47,40 +47,11 @@ use rayon::prelude::*;
 use crate::bvh::Bvh;
 pub use mobivis_data::local_cubemap::{LocalCubemap, Lookup, box_exit, sample_trilinear, shadow_lod};
 
-/// One BVH per mesh (to know which material a hit is).
-fn mesh_bvhs(scene: &Scene) -> Vec<(Bvh, usize)> {
-    scene
-        .meshes
-        .iter()
-        .enumerate()
-        .map(|(i, m)| {
-            let tris = m
-                .indices
-                .chunks_exact(3)
-                .map(|t| [0, 1, 2].map(|k| m.positions[t[k] as usize]))
-                .collect::<Vec<[Vec3; 3]>>();
-            (Bvh::new(tris), i)
-        })
-        .collect()
-}
-
-/// The nearest mesh hit closer than `t_max`: (distance, mesh index).
-fn nearest_mesh(bvhs: &[(Bvh, usize)], o: Vec3, d: Vec3, t_max: f32) -> Option<(f32, usize)> {
-    let mut best: Option<(f32, usize)> = None;
-    for (b, i) in bvhs {
-        let limit = best.map_or(t_max, |h| h.0);
-        if let Some(h) = b.nearest(o, d, limit) {
-            best = Some((h.t, *i));
-        }
-    }
-    best
-}
-
 /// Bakes the local cubemap of the static `scene` seen from `position`, with
 /// `bbox` as its proxy, `size²` texels per face (module docs).
 pub fn bake_local_cubemap(scene: &Scene, position: Vec3, bbox: (Vec3, Vec3), size: u32) -> LocalCubemap {
     let size = size.max(1);
-    let bvhs = mesh_bvhs(scene);
+    let tracer = SceneTracer::new(scene, &[]);
     let (lo, hi) = bbox;
     const SS: u32 = 4;
     // Per face: (colour, alpha) texels.
@@ -100,11 +71,8 @@ pub fn bake_local_cubemap(scene: &Scene, position: Vec3, bbox: (Vec3, Vec3), siz
                         let d = face_direction(face, s, t).normalize();
                         // Surfaces on the box itself count: a little beyond the exit.
                         let t_max = box_exit(position, d, lo, hi).map_or(f32::INFINITY, |t| t * 1.001 + 1e-4);
-                        if let Some((_, m)) = nearest_mesh(&bvhs, position, d, t_max) {
-                            let c = scene.meshes[m]
-                                .material
-                                .and_then(|k| scene.materials.get(k))
-                                .map_or(glam::Vec4::ONE, |mat| mat.base_color);
+                        if let Some(h) = tracer.hit(position, d, t_max) {
+                            let c = h.base_color.unwrap_or(glam::Vec4::ONE);
                             for k in 0..3 {
                                 colour[k] += c[k] * c.w;
                             }
@@ -210,49 +178,60 @@ pub fn area_light_visibility(occluders: &Bvh, p: Vec3, n: Vec3, light: Vec3, rad
 
 /// A BVH of every triangle of `scene` and of `extra` meshes.
 pub fn occluders(scene: &Scene, extra: &[mobivis_data::Mesh]) -> Bvh {
-    let tris = scene
-        .meshes
-        .iter()
-        .chain(extra)
-        .flat_map(|m| m.indices.chunks_exact(3).map(|t| [0, 1, 2].map(|k| m.positions[t[k] as usize])))
-        .collect();
-    Bvh::new(tris)
+    Bvh::new(scene.meshes.iter().chain(extra).flat_map(crate::bvh::mesh_triangles).collect())
 }
 
-/// Ray casting of a scene's meshes with their base colours (the CPU
-/// renders of `render room`).
+/// Ray casting of a scene's meshes with their base colours (the bake, and
+/// the CPU renders of `render room`): one BVH per mesh, so a hit knows its
+/// material.
 pub struct SceneTracer {
-    bvhs: Vec<(Bvh, usize)>,
-    albedo: Vec<Vec3>,
+    bvhs: Vec<Bvh>,
+    base_color: Vec<Option<glam::Vec4>>,
+}
+
+/// A [`SceneTracer`] hit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceHit {
+    /// Distance along the ray.
+    pub t: f32,
+    /// Unit face normal, facing the ray.
+    pub normal: Vec3,
+    /// The material's base colour (`None`: the mesh has no material).
+    pub base_color: Option<glam::Vec4>,
 }
 
 impl SceneTracer {
     /// The meshes of `scene` and `extra` (which use `scene`'s materials).
     pub fn new(scene: &Scene, extra: &[mobivis_data::Mesh]) -> SceneTracer {
-        let all = Scene { meshes: scene.meshes.iter().chain(extra).cloned().collect(), ..scene.clone() };
-        let albedo = all
-            .meshes
-            .iter()
-            .map(|m| {
-                m.material.and_then(|k| all.materials.get(k)).map_or(Vec3::splat(0.8), |mat| mat.base_color.truncate())
-            })
-            .collect();
-        SceneTracer { bvhs: mesh_bvhs(&all), albedo }
+        let meshes: Vec<&mobivis_data::Mesh> = scene.meshes.iter().chain(extra).collect();
+        SceneTracer {
+            bvhs: meshes.iter().map(|m| Bvh::new(crate::bvh::mesh_triangles(m).collect())).collect(),
+            base_color: meshes
+                .iter()
+                .map(|m| m.material.and_then(|k| scene.materials.get(k)).map(|mat| mat.base_color))
+                .collect(),
+        }
     }
 
-    /// The nearest surface along unit `d` from `o`: distance, unit face
-    /// normal (facing the ray) and base colour.
-    pub fn nearest(&self, o: Vec3, d: Vec3) -> Option<(f32, Vec3, Vec3)> {
-        let mut best: Option<(f32, Vec3, Vec3)> = None;
-        for (b, i) in &self.bvhs {
-            let limit = best.map_or(f32::INFINITY, |h| h.0);
-            if let Some(h) = b.nearest(o, d, limit) {
+    /// The nearest surface along unit `d` from `o` closer than `t_max`.
+    pub fn hit(&self, o: Vec3, d: Vec3, t_max: f32) -> Option<SurfaceHit> {
+        let mut best: Option<SurfaceHit> = None;
+        for (i, b) in self.bvhs.iter().enumerate() {
+            if let Some(h) = b.nearest(o, d, best.map_or(t_max, |h| h.t)) {
                 let [a, b2, c] = b.triangle(h.triangle);
                 let n = (b2 - a).cross(c - a).normalize_or_zero();
-                best = Some((h.t, if n.dot(d) > 0.0 { -n } else { n }, self.albedo[*i]));
+                let normal = if n.dot(d) > 0.0 { -n } else { n };
+                best = Some(SurfaceHit { t: h.t, normal, base_color: self.base_color[i] });
             }
         }
         best
+    }
+
+    /// The nearest surface along unit `d` from `o`: distance, unit face
+    /// normal (facing the ray) and base colour (0.8 grey without a material).
+    pub fn nearest(&self, o: Vec3, d: Vec3) -> Option<(f32, Vec3, Vec3)> {
+        let h = self.hit(o, d, f32::INFINITY)?;
+        Some((h.t, h.normal, h.base_color.map_or(Vec3::splat(0.8), |c| c.truncate())))
     }
 }
 
@@ -289,6 +268,25 @@ pub struct RoomView {
     pub ambient: f32,
 }
 
+impl RoomView {
+    /// The unit view ray through the centre of every pixel of a `w × h`
+    /// image, rows top to bottom (a pinhole with `fov_y_deg` and +Y up).
+    pub fn pixel_rays(&self, w: u32, h: u32) -> Vec<Vec3> {
+        let fwd = (self.target - self.eye).normalize();
+        let right = fwd.cross(Vec3::Y).normalize();
+        let up = right.cross(fwd);
+        let tan = (self.fov_y_deg.to_radians() * 0.5).tan();
+        let aspect = w as f32 / h.max(1) as f32;
+        (0..w * h)
+            .map(|i| {
+                let (x, y) = ((i % w) as f32 + 0.5, (i / w) as f32 + 0.5);
+                let ndc = (2.0 * x / w as f32 - 1.0, 1.0 - 2.0 * y / h as f32);
+                (fwd + right * (ndc.0 * tan * aspect) + up * (ndc.1 * tan)).normalize()
+            })
+            .collect()
+    }
+}
+
 /// Renders `w × h` pixels on the CPU: Lambertian surfaces lit by the
 /// spherical light (inverse-square, `n·l`) times its visibility under
 /// `shadows`, plus the fill light; sRGB-encoded RGBA8 rows (clamped; a
@@ -301,17 +299,10 @@ pub fn render_room_cpu(
     w: u32,
     h: u32,
 ) -> (Vec<u8>, Vec<f32>) {
-    let fwd = (view.target - view.eye).normalize();
-    let right = fwd.cross(Vec3::Y).normalize();
-    let up = right.cross(fwd);
-    let tan = (view.fov_y_deg.to_radians() * 0.5).tan();
-    let aspect = w as f32 / h.max(1) as f32;
-    let px: Vec<([u8; 4], f32)> = (0..w * h)
+    let px: Vec<([u8; 4], f32)> = view
+        .pixel_rays(w, h)
         .into_par_iter()
-        .map(|i| {
-            let (x, y) = ((i % w) as f32 + 0.5, (i / w) as f32 + 0.5);
-            let ndc = (2.0 * x / w as f32 - 1.0, 1.0 - 2.0 * y / h as f32);
-            let d = (fwd + right * (ndc.0 * tan * aspect) + up * (ndc.1 * tan)).normalize();
+        .map(|d| {
             // Through a window: a plain sky.
             let Some((t, n, albedo)) = tracer.nearest(view.eye, d) else { return ([150, 190, 235, 255], 1.0) };
             let p = view.eye + t * d;

@@ -51,32 +51,18 @@ pub fn read_ktx2_cubemap(path: &Path) -> Result<Cubemap, IoError> {
 /// [`crate::write_ktx2_cubemap_rgba`] writes it): the colour, and the alpha
 /// in every channel of a second cubemap.
 pub fn read_ktx2_cubemap_rgba(path: &Path) -> Result<(Cubemap, Cubemap), IoError> {
-    let rgb = read_ktx2_cubemap(path)?;
-    let bytes = open(path)?;
-    let reader =
-        ktx2::Reader::new(&bytes[..]).map_err(|e| IoError::malformed(path, format!("not a valid KTX2 file: {e:?}")))?;
-    if reader.header().format != Some(ktx2::Format::R16G16B16A16_SFLOAT) {
-        return Err(IoError::unsupported(path, "an RGBA cubemap must be R16G16B16A16_SFLOAT"));
-    }
-    let mut levels = Vec::new();
-    for (m, level) in reader.levels().enumerate() {
-        let s = rgb.level_size(m) as usize;
-        let mut faces: [Vec<[f32; 3]>; 6] = Default::default();
-        for (i, face) in faces.iter_mut().enumerate() {
-            *face = level.data[i * s * s * 8..(i + 1) * s * s * 8]
-                .chunks_exact(8)
-                .map(|t| [half::f16::from_le_bytes([t[6], t[7]]).to_f32(); 3])
-                .collect();
-        }
-        levels.push(faces);
-    }
-    let alpha = Cubemap::from_levels(rgb.size(), levels).map_err(|e| IoError::malformed(path, e.to_string()))?;
-    Ok((rgb, alpha))
+    let (rgb, alpha) = read_cube(path, None, true)?;
+    Ok((rgb, alpha.expect("read_cube reads the alpha when asked")))
 }
 
 /// Reads a cubemap with all its mip levels; blocks in the format of `codec`
 /// are decoded with it.
 pub fn read_ktx2_cubemap_with(path: &Path, codec: Option<&dyn BlockCodec>) -> Result<Cubemap, IoError> {
+    Ok(read_cube(path, codec, false)?.0)
+}
+
+/// The cubemap, and with `alpha` (RGBA16F only) its alpha as a second one.
+fn read_cube(path: &Path, codec: Option<&dyn BlockCodec>, alpha: bool) -> Result<(Cubemap, Option<Cubemap>), IoError> {
     let bytes = open(path)?;
     let reader =
         ktx2::Reader::new(&bytes[..]).map_err(|e| IoError::malformed(path, format!("not a valid KTX2 file: {e:?}")))?;
@@ -89,6 +75,9 @@ pub fn read_ktx2_cubemap_with(path: &Path, codec: Option<&dyn BlockCodec>) -> Re
         return Err(IoError::unsupported(path, "supercompressed KTX2"));
     }
     let size = h.pixel_width;
+    if alpha && format != ktx2::Format::R16G16B16A16_SFLOAT {
+        return Err(IoError::unsupported(path, "an RGBA cubemap must be R16G16B16A16_SFLOAT"));
+    }
     let codec = match codec {
         Some(c) if c.format().vk_format() == format.value() => Some(c),
         _ if format == ktx2::Format::BC6H_UFLOAT_BLOCK => {
@@ -97,6 +86,7 @@ pub fn read_ktx2_cubemap_with(path: &Path, codec: Option<&dyn BlockCodec>) -> Re
         _ => None,
     };
     let mut levels = Vec::new();
+    let mut alpha_levels = Vec::new();
     for (m, level) in reader.levels().enumerate() {
         let s = (size >> m).max(1) as usize;
         let per_face = match codec {
@@ -110,9 +100,14 @@ pub fn read_ktx2_cubemap_with(path: &Path, codec: Option<&dyn BlockCodec>) -> Re
             ));
         }
         let mut faces: [Vec<[f32; 3]>; 6] = Default::default();
+        let mut alpha_faces: [Vec<[f32; 3]>; 6] = Default::default();
         for face in Face::ALL {
             let i = face.index();
             let bytes = &level.data[i * per_face..(i + 1) * per_face];
+            if alpha {
+                alpha_faces[i] =
+                    bytes.chunks_exact(8).map(|t| [half::f16::from_le_bytes([t[6], t[7]]).to_f32(); 3]).collect();
+            }
             faces[i] = match codec {
                 Some(c) => c
                     .decode(bytes, s as u32, s as u32)
@@ -121,8 +116,10 @@ pub fn read_ktx2_cubemap_with(path: &Path, codec: Option<&dyn BlockCodec>) -> Re
             };
         }
         levels.push(faces);
+        alpha_levels.push(alpha_faces);
     }
-    Cubemap::from_levels(size, levels).map_err(|e| IoError::malformed(path, e.to_string()))
+    let cube = |levels| Cubemap::from_levels(size, levels).map_err(|e| IoError::malformed(path, e.to_string()));
+    Ok((cube(levels)?, if alpha { Some(cube(alpha_levels)?) } else { None }))
 }
 
 /// Reads a one-level RG16F 2D table (the DFG LUT): `(width, height, texels)`.

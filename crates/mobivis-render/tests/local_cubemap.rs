@@ -5,7 +5,7 @@
 //! forward and deferred alike.
 
 use glam::Vec3;
-use mobivis_bake::local_cubemap::{SceneTracer, bake_local_cubemap};
+use mobivis_bake::local_cubemap::{RoomView, SceneTracer, bake_local_cubemap};
 use mobivis_data::gbuffer::{GBufferLayout, NormalEncoding};
 use mobivis_gpu::test_gpu;
 use mobivis_render::scene::{PointLight, SceneFrame, SceneRenderer, SceneView, ShadingPath, ToneMap};
@@ -44,17 +44,19 @@ fn gpu_lookup_matches_the_cpu_twin() {
     shadowed.set_local_cubemap(&gpu, &cube).unwrap();
     // The CPU twin at the surface point behind each pixel centre.
     let tracer = SceneTracer::new(&room.statics, &[]);
-    let fwd = (view.target - view.eye).normalize();
-    let right = fwd.cross(Vec3::Y).normalize();
-    let up = right.cross(fwd);
-    let tan = (view.fov_y_deg.to_radians() * 0.5).tan();
-    let want: Vec<Option<f32>> = (0..W * H)
-        .map(|i| {
-            let (x, y) = ((i % W) as f32 + 0.5, (i / W) as f32 + 0.5);
-            let d = (fwd
-                + right * ((2.0 * x / W as f32 - 1.0) * tan * W as f32 / H as f32)
-                + up * ((1.0 - 2.0 * y / H as f32) * tan))
-                .normalize();
+    let camera = RoomView {
+        eye: view.eye,
+        target: view.target,
+        fov_y_deg: view.fov_y_deg,
+        light: room.light,
+        light_radius: room.light_radius,
+        intensity: 0.0,
+        ambient: 0.0,
+    };
+    let want: Vec<Option<f32>> = camera
+        .pixel_rays(W, H)
+        .into_iter()
+        .map(|d| {
             let (t, _, _) = tracer.nearest(view.eye, d)?;
             Some(cube.visibility(view.eye + t * d, room.light, room.light_radius))
         })

@@ -14,7 +14,7 @@ use mobivis_gpu::Gpu;
 use mobivis_render::scene::{SceneEnvironment, SceneFrame, SceneRenderer, SceneView, ShadingPath, ToneMap};
 
 use crate::errors::bad;
-use crate::view::parse_list;
+use crate::view::parse_vec3;
 
 /// `mobivis render ar`.
 #[derive(Debug, Args)]
@@ -249,8 +249,7 @@ pub(crate) fn run(a: &RenderArArgs) -> Result<()> {
     if !(1..=65_536).contains(&a.rays) {
         return Err(bad(format!("--rays {}: expected 1 to 65536", a.rays)));
     }
-    let p = parse_list("--place", &a.place, 3, 3)?;
-    let place = Vec3::new(p[0], p[1], p[2]);
+    let place = parse_vec3("--place", &a.place)?;
     if place.y >= 0.0 || place.z >= 0.0 {
         return Err(bad(format!(
             "--place {}: the object must stand below the camera (Y < 0) and in front of it (Z < 0)",

@@ -12,7 +12,7 @@ use mobivis_render::volume::SliceRenderer;
 
 use crate::errors::bad;
 use crate::render::{GpuVolume, InputArgs, Renderer, describe, format_stats, load_input, parse_path};
-use crate::view::parse_list;
+use crate::view::{parse_list, parse_vec3};
 
 /// Options of `mobivis render mpr`.
 #[derive(Debug, Clone, clap::Args)]
@@ -53,11 +53,6 @@ pub(crate) struct RenderMprArgs {
     /// Render with the CPU reference instead of the GPU.
     #[arg(long)]
     pub(crate) cpu: bool,
-}
-
-fn vec3(flag: &str, s: &str) -> Result<Vec3> {
-    let v = parse_list(flag, s, 3, 3)?;
-    Ok(Vec3::new(v[0], v[1], v[2]))
 }
 
 pub(crate) fn run(a: &RenderMprArgs) -> Result<()> {
@@ -110,12 +105,12 @@ pub(crate) fn run(a: &RenderMprArgs) -> Result<()> {
             if a.slice.is_some() {
                 return Err(bad("--slice is for axis planes; an oblique plane takes --at X,Y,Z"));
             }
-            let n = vec3("--normal", nrm)?;
+            let n = parse_vec3("--normal", nrm)?;
             if !n.is_finite() || n.length() < 1e-6 {
                 return Err(bad(format!("--normal '{nrm}': not a direction")));
             }
             let at = match &a.at {
-                Some(s) => vec3("--at", s)?,
+                Some(s) => parse_vec3("--at", s)?,
                 None => Vec3::ZERO,
             };
             let (w, h) = match &a.size {

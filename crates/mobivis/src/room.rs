@@ -15,7 +15,7 @@ use mobivis_data::Scene;
 use serde_json::json;
 
 use crate::errors::bad;
-use crate::view::parse_list;
+use crate::view::{parse_list, parse_vec3};
 
 /// The name of the built-in room (`mobivis_data::synthetic::shadow_room`).
 pub(crate) const BUILTIN_ROOM: &str = "room";
@@ -68,11 +68,6 @@ fn load(scene: &Option<String>) -> Result<RoomScene> {
     }
 }
 
-fn vec3(flag: &str, s: &str) -> Result<Vec3> {
-    let v = parse_list(flag, s, 3, 3)?;
-    Ok(Vec3::new(v[0], v[1], v[2]))
-}
-
 /// `mobivis bake cubemap`.
 #[derive(Debug, Args)]
 pub(crate) struct BakeCubemapArgs {
@@ -109,7 +104,7 @@ pub(crate) fn run_bake(a: &BakeCubemapArgs) -> Result<()> {
         return Err(bad("--bbox: every MIN must be below its MAX"));
     }
     let at = match &a.at {
-        Some(s) => vec3("--at", s)?,
+        Some(s) => parse_vec3("--at", s)?,
         None => room.capture,
     };
     if !(at.cmpgt(bbox.0).all() && at.cmplt(bbox.1).all()) {
@@ -267,7 +262,7 @@ pub(crate) fn run_render(a: &RenderRoomArgs) -> Result<()> {
         room.dynamics.clear();
     }
     if let Some(l) = &a.light {
-        room.light = vec3("--light", l)?;
+        room.light = parse_vec3("--light", l)?;
     }
     if let Some(r) = a.light_radius {
         if !(r.is_finite() && r > 0.0) {

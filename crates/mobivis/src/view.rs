@@ -67,6 +67,12 @@ fn parse_mode(s: &str) -> Result<RenderMode, String> {
     s.parse()
 }
 
+/// `X,Y,Z` of flag `flag` as a vector (exit 2 otherwise).
+pub(crate) fn parse_vec3(flag: &str, s: &str) -> Result<glam::Vec3> {
+    let v = parse_list(flag, s, 3, 3)?;
+    Ok(glam::Vec3::new(v[0], v[1], v[2]))
+}
+
 /// Parses `A,B` (or more) numbers for `flag`.
 pub(crate) fn parse_list(flag: &str, s: &str, min: usize, max: usize) -> Result<Vec<f32>> {
     let v: Result<Vec<f32>, _> = s.split(',').map(|p| p.trim().parse::<f32>()).collect();
