@@ -511,6 +511,46 @@ mod tests {
     }
 
     #[test]
+    fn the_shadow_rooms_walls_leave_exactly_their_windows_open() {
+        let area = |r: &ShadowRoom| -> f32 {
+            r.statics
+                .meshes
+                .iter()
+                .filter(|m| m.name == "wall -z")
+                .flat_map(|m| {
+                    m.indices.chunks(3).map(move |t| {
+                        (m.positions[t[0] as usize], m.positions[t[1] as usize], m.positions[t[2] as usize])
+                    })
+                })
+                .map(|(a, b, c)| 0.5 * (b - a).cross(c - a).length())
+                .sum()
+        };
+        let room = shadow_room(true, false);
+        assert!((area(&room) - (8.0 * 3.0 - 2.0 * 2.0 * 1.4)).abs() < 1e-3, "{}", area(&room));
+        assert!((area(&shadow_room(false, false)) - 24.0).abs() < 1e-3);
+        assert_eq!(area(&shadow_room(true, true)), 0.0);
+        let g = shadow_gallery();
+        assert!((area(&g) - (12.0 * 4.0 - 5.0 * 0.9 * 2.4)).abs() < 1e-3, "{}", area(&g));
+        for r in [&room, &g] {
+            r.statics.validate().unwrap();
+            assert!(r.dynamics.iter().all(|m| m.name.starts_with("dynamic") && m.validate().is_ok()));
+            let (lo, hi) = r.bbox;
+            assert!(r.light.z < lo.z && r.capture.cmpgt(lo).all() && r.capture.cmplt(hi).all());
+        }
+        // The box is closed and wound outwards: its signed volume is its volume.
+        let cube = &g.dynamics[1];
+        let vol: f32 = cube
+            .indices
+            .chunks(3)
+            .map(|t| {
+                cube.positions[t[0] as usize].dot(cube.positions[t[1] as usize].cross(cube.positions[t[2] as usize]))
+                    / 6.0
+            })
+            .sum();
+        assert!((vol - 0.9f32.powi(3)).abs() < 1e-3, "the box's signed volume {vol}");
+    }
+
+    #[test]
     fn uv_sphere_is_a_valid_closed_sphere() {
         let c = Vec3::new(1.0, -2.0, 0.5);
         let m = uv_sphere(c, 2.0, 8);
@@ -556,11 +596,72 @@ pub struct ShadowRoom {
 /// [`ShadowRoom`]: an 8 × 3 × 8 m room, floor at y = 0, with two windows in
 /// the −Z wall (`windows == false`: the wall is solid; `open_wall == true`:
 /// there is no −Z wall at all), a light of radius 0.6 at (1.5, 4.5, −9)
-/// shining in, and a sphere of radius 0.5 on the floor in its light.
+/// shining in, and a sphere of radius 0.5 on the floor in its light (the
+/// mesh `dynamic ball`).
 pub fn shadow_room(windows: bool, open_wall: bool) -> ShadowRoom {
+    let (lo, hi) = (Vec3::new(-4.0, 0.0, -4.0), Vec3::new(4.0, 3.0, 4.0));
+    let openings: &[[f32; 4]] = match (open_wall, windows) {
+        (true, _) => &[[lo.x, hi.x, lo.y, hi.y]],
+        (false, true) => &[[-2.6, -0.6, 1.0, 2.4], [0.6, 2.6, 1.0, 2.4]],
+        (false, false) => &[],
+    };
+    let (statics, ball) = walled_room(lo, hi, openings);
+    let mut dynamics = vec![uv_sphere(Vec3::new(0.9, 0.5, -0.6), 0.5, 16)];
+    dynamics[0].name = "dynamic ball".into();
+    dynamics[0].material = ball;
+    ShadowRoom {
+        statics,
+        dynamics,
+        light: Vec3::new(1.5, 4.5, -9.0),
+        light_radius: 0.6,
+        bbox: (lo, hi),
+        capture: Vec3::new(0.0, 1.5, 0.0),
+    }
+}
+
+/// A second interior for the local-cubemap shadows: a 12 × 4 × 6 m gallery
+/// with five tall windows (0.9 × 2.4 m) in its −Z wall, a light of radius
+/// 0.5 low on the left outside, and two moving objects on the floor (the
+/// meshes `dynamic ball` and `dynamic box`).
+pub fn shadow_gallery() -> ShadowRoom {
+    let (lo, hi) = (Vec3::new(-6.0, 0.0, -3.0), Vec3::new(6.0, 4.0, 3.0));
+    let openings: Vec<[f32; 4]> =
+        [-4.8f32, -2.4, 0.0, 2.4, 4.8].iter().map(|&x| [x - 0.45, x + 0.45, 0.9, 3.3]).collect();
+    let (statics, ball) = walled_room(lo, hi, &openings);
+    let mut sphere = uv_sphere(Vec3::new(-1.2, 0.6, -0.4), 0.6, 16);
+    sphere.name = "dynamic ball".into();
+    sphere.material = ball;
+    let mut cube = crate::mesh::Mesh::new("dynamic box", Vec::new(), Vec::new());
+    let (c, h) = (Vec3::new(2.2, 0.45, 0.4), 0.45);
+    for (axis, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0)] {
+        let n = Vec3::from_array(std::array::from_fn(|k| if k == axis { sign } else { 0.0 }));
+        let u = Vec3::from_array(std::array::from_fn(|k| if k == (axis + 1) % 3 { 1.0 } else { 0.0 }));
+        let v = n.cross(u);
+        let base = cube.positions.len() as u32;
+        for (a, b) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+            cube.positions.push(c + h * (n + a * u + b * v));
+            cube.normals.push(n);
+        }
+        cube.indices.extend([base, base + 1, base + 2, base, base + 2, base + 3]);
+    }
+    cube.material = ball;
+    ShadowRoom {
+        statics,
+        dynamics: vec![sphere, cube],
+        light: Vec3::new(-2.5, 5.0, -10.0),
+        light_radius: 0.5,
+        bbox: (lo, hi),
+        capture: Vec3::new(0.0, 2.0, 0.0),
+    }
+}
+
+/// The static part of a shadow room: floor, ceiling and walls of the box
+/// `lo … hi` facing inwards, the −Z wall in strips around `openings`
+/// ([x0, x1, y0, y1] each, disjoint, sorted by x, all one height band or
+/// the whole wall), and the index of the material for moving objects.
+fn walled_room(lo: Vec3, hi: Vec3, openings: &[[f32; 4]]) -> (crate::mesh::Scene, Option<usize>) {
     use crate::mesh::{Material, Mesh, Scene};
     use glam::Vec4;
-    let (lo, hi) = (Vec3::new(-4.0, 0.0, -4.0), Vec3::new(4.0, 3.0, 4.0));
     let material = |name: &str, c: [f32; 3]| Material {
         name: name.into(),
         base_color: Vec4::new(c[0], c[1], c[2], 1.0),
@@ -593,26 +694,19 @@ pub fn shadow_room(windows: bool, open_wall: bool) -> ShadowRoom {
     let wall = |x0: f32, x1: f32, y0: f32, y1: f32| {
         rect("wall -z", Vec3::new(x0, y0, lo.z), Vec3::new(x1 - x0, 0.0, 0.0), Vec3::new(0.0, y1 - y0, 0.0), 0)
     };
-    if !open_wall {
-        if windows {
-            let (sill, lintel) = (1.0, 2.4);
+    match openings.first() {
+        None => meshes.push(wall(lo.x, hi.x, lo.y, hi.y)),
+        Some(&[x0, x1, y0, y1]) if openings.len() == 1 && x0 <= lo.x && x1 >= hi.x && y0 <= lo.y && y1 >= hi.y => {}
+        Some(&[_, _, sill, lintel]) => {
             meshes.push(wall(lo.x, hi.x, lo.y, sill));
             meshes.push(wall(lo.x, hi.x, lintel, hi.y));
-            for (x0, x1) in [(lo.x, -2.6), (-0.6, 0.6), (2.6, hi.x)] {
-                meshes.push(wall(x0, x1, sill, lintel));
+            let mut x = lo.x;
+            for o in openings {
+                meshes.push(wall(x, o[0], sill, lintel));
+                x = o[1];
             }
-        } else {
-            meshes.push(wall(lo.x, hi.x, lo.y, hi.y));
+            meshes.push(wall(x, hi.x, sill, lintel));
         }
     }
-    let mut ball = uv_sphere(Vec3::new(0.9, 0.5, -0.6), 0.5, 16);
-    ball.material = Some(3);
-    ShadowRoom {
-        statics: Scene { meshes, materials, textures: Vec::new() },
-        dynamics: vec![ball],
-        light: Vec3::new(1.5, 4.5, -9.0),
-        light_radius: 0.6,
-        bbox: (lo, hi),
-        capture: Vec3::new(0.0, 1.5, 0.0),
-    }
+    (Scene { meshes, materials, textures: Vec::new() }, Some(3))
 }

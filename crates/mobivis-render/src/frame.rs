@@ -18,6 +18,9 @@
 //! A scene frame ([`crate::scene::SceneRenderer::render_into`]) is, along
 //! the deferred path:
 //!
+//! 0. **shadow map** — where one is set: the casters' depth from the first
+//!    point light through a frustum fitted to their bounding sphere
+//!    (`scene::shadow_map`);
 //! 1. **geometry** — every mesh, back faces of single-sided materials
 //!    culled, into the G-buffer of the layout (`fs_store`, generated for the
 //!    attachments in use) and a depth buffer (transient where it is not read
@@ -25,7 +28,8 @@
 //! 2. **lighting** — one fullscreen triangle: position from depth, SH9 +
 //!    GGX split-sum IBL, the lights (point lights shadowed by the static
 //!    local cubemap when one is set: one fetch per light per pixel, no pass
-//!    of its own), tone mapping and sRGB encoding into the
+//!    of its own; the first one by the shadow map, PCF or PCSS), tone
+//!    mapping and sRGB encoding into the
 //!    RGBA8 target (`fat`: into an RGBA16F buffer, then
 //! 3. **tonemap** — the naive pipeline's separate tone-mapping pass).
 //!

@@ -221,19 +221,37 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
         ar.files[0].display(),
         ar.files[1].display()
     );
-    // Soft shadows in the built-in room: the local cubemap against the ray-traced light.
-    let (cube_png, traced_png, ms_cube, ms_traced) = crate::room::demo(&gpu, out)?;
+    // Soft shadows in the built-in room: each technique, and the ray-traced light.
+    let room = crate::room::demo(&gpu, out)?;
+    for (t, file, ms) in &room.files {
+        let what = match t {
+            crate::room::Technique::Cubemap => "static local cubemap, one fetch: the moving ball casts nothing",
+            crate::room::Technique::Pcf => "shadow map of every mesh, PCF 5×5",
+            crate::room::Technique::Pcss => "shadow map of every mesh, PCSS",
+            crate::room::Technique::Hybrid => "cubemap for the room, PCSS shadow map of the ball",
+            crate::room::Technique::RayTraced => "the reference: 64 rays per pixel on the CPU",
+        };
+        println!(
+            "{:<16} {:<10} {:>9} {:>9} {:>9.1} {:>10}  {} ({what})",
+            "room (shadows)",
+            t.name(),
+            "320x200",
+            "–",
+            ms,
+            "–",
+            file.display()
+        );
+    }
     println!(
-        "{:<16} {:<10} {:>9} {:>9} {:>9.1} {:>10}  {} (local cubemap on the GPU; {} ray traced on the CPU in {ms_traced:.0} ms; the moving ball's shadow is the shadow maps' part, not built yet)",
-        "room (shadows)",
-        "cubemap",
-        "320x200",
+        "{:<16} {:<10} {:>9} {:>9} {:>9} {:>10}  {} (a second interior for render room / bench shadows)",
+        "gallery",
+        "glTF",
         "–",
-        ms_cube,
         "–",
-        cube_png.display(),
-        traced_png.display()
+        "–",
+        "–",
+        room.gallery.display()
     );
-    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 9 + algos.len(), out.display());
+    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 12 + algos.len(), out.display());
     Ok(())
 }

@@ -104,8 +104,8 @@ enum RenderWhat {
     /// AR compositing: a model lit by a captured environment (SH9 + GGX, times its baked AO) over a photograph,
     /// the ground proxy's AO and shadow multiplied onto it (differential rendering).
     Ar(Box<ar::RenderArArgs>),
-    /// A room (the built-in one with windows, or a scene) with its light's soft shadows: ray-traced, or from the
-    /// static local cubemap (on the CPU for now).
+    /// A room (the built-in one with windows, or a scene) with its light's soft shadows: from the static local
+    /// cubemap, shadow maps (PCF, PCSS), the hybrid of the two, or ray traced.
     Room(Box<room::RenderRoomArgs>),
 }
 
@@ -125,6 +125,9 @@ enum BenchWhat {
     /// The seed's AR table: frame times of the AR composite for a cup (25.6K), the teapot (15.7K) and the dragon
     /// (200K triangles), AO bake times, and the capture's time per frame.
     Ar(Box<ar::BenchArArgs>),
+    /// Soft shadows in a room: frame time of the local cubemap, PCF 5×5, PCSS and the hybrid, and each one's
+    /// PSNR against the ray-traced area light (all pixels, the penumbra, the static scene alone).
+    Shadows(Box<room::BenchShadowsArgs>),
 }
 
 fn main() -> ExitCode {
@@ -151,6 +154,7 @@ fn main() -> ExitCode {
         Command::Bench { what: BenchWhat::Ao(a) } => ao::run_bench(&a),
         Command::Bench { what: BenchWhat::Remote(a) } => serve::run_bench(&a),
         Command::Bench { what: BenchWhat::Ar(a) } => ar::run_bench(&a),
+        Command::Bench { what: BenchWhat::Shadows(a) } => room::run_bench(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -22,6 +22,7 @@ pub(crate) const BUILTIN_ROOM: &str = "room";
 
 /// A scene to shadow: what is static, what moves, the box and capture
 /// point, the light.
+#[derive(Clone)]
 struct RoomScene {
     statics: Scene,
     dynamics: Vec<mobivis_data::Mesh>,
@@ -32,36 +33,86 @@ struct RoomScene {
     name: String,
 }
 
-/// The built-in room, or a model file (all static; its bounds as the box,
-/// the box's centre as the capture point, a light above a corner).
+/// The name of the second built-in interior (`mobivis_data::synthetic::shadow_gallery`).
+pub(crate) const BUILTIN_GALLERY: &str = "gallery";
+
+impl RoomScene {
+    fn from_synthetic(r: mobivis_data::synthetic::ShadowRoom, name: &str) -> RoomScene {
+        RoomScene {
+            statics: r.statics,
+            dynamics: r.dynamics,
+            bbox: r.bbox,
+            capture: r.capture,
+            light: r.light,
+            light_radius: r.light_radius,
+            name: name.into(),
+        }
+    }
+
+    /// A bad-input error where `technique` has a shadow map whose light is
+    /// inside its casters' bounding sphere (one frustum cannot hold them).
+    fn check_frustum(&self, technique: Technique) -> Result<()> {
+        let bounds = match technique {
+            Technique::Pcf | Technique::Pcss => {
+                self.dynamics.iter().fold(self.statics.bounds(), |b, m| b.union(m.bounds()))
+            }
+            Technique::Hybrid => self.dynamics.iter().fold(mobivis_data::mesh::Aabb::EMPTY, |b, m| b.union(m.bounds())),
+            _ => return Ok(()),
+        };
+        if bounds.is_empty() || mobivis_render::scene::light_frustum(self.light, &bounds).is_some() {
+            return Ok(());
+        }
+        Err(bad(format!(
+            "{}: --shadows {} needs the light ({}) outside the bounding sphere of what casts into its shadow map (centre {}, radius {:.2}); move --light or use cubemap",
+            self.name,
+            technique.name(),
+            self.light,
+            bounds.center(),
+            bounds.size().length() * 0.5
+        )))
+    }
+
+    /// Every mesh, the static ones first, and the indices of the moving ones.
+    fn all_meshes(&self) -> (Scene, Vec<usize>) {
+        let mut scene = self.statics.clone();
+        let first = scene.meshes.len();
+        scene.meshes.extend(self.dynamics.iter().cloned());
+        (scene, (first..first + self.dynamics.len()).collect())
+    }
+}
+
+/// The built-in room (`room`) or gallery (`gallery`), or a model file: the
+/// meshes whose name starts with `dynamic` move (the shadow map's casters
+/// in the hybrid), the rest is static; the static meshes' bounds are the
+/// box, its centre the capture point, and the light sits outside the −Z
+/// side above the box where the built-in room has its own (centre + size ×
+/// (0.1875, 1, −1.125), radius 5 % of the diagonal).
 fn load(scene: &Option<String>) -> Result<RoomScene> {
     match scene.as_deref() {
         None | Some(BUILTIN_ROOM) => {
-            let r = mobivis_data::synthetic::shadow_room(true, false);
-            Ok(RoomScene {
-                statics: r.statics,
-                dynamics: r.dynamics,
-                bbox: r.bbox,
-                capture: r.capture,
-                light: r.light,
-                light_radius: r.light_radius,
-                name: BUILTIN_ROOM.into(),
-            })
+            Ok(RoomScene::from_synthetic(mobivis_data::synthetic::shadow_room(true, false), BUILTIN_ROOM))
+        }
+        Some(BUILTIN_GALLERY) => {
+            Ok(RoomScene::from_synthetic(mobivis_data::synthetic::shadow_gallery(), BUILTIN_GALLERY))
         }
         Some(path) => {
-            let s = crate::scene::load_model_file(path, 16, "auto")?;
+            let mut s = crate::scene::load_model_file(path, 16, "auto")?;
+            let (dynamics, statics): (Vec<_>, Vec<_>) =
+                s.meshes.drain(..).partition(|m| m.name.to_ascii_lowercase().starts_with("dynamic"));
+            s.meshes = statics;
             let b = s.bounds();
             if !(b.min.is_finite() && b.max.is_finite()) || (b.max - b.min).min_element() <= 0.0 {
-                return Err(bad(format!("{path}: the scene has no volume (flat or empty bounds)")));
+                return Err(bad(format!("{path}: the static scene has no volume (flat or empty bounds)")));
             }
             let size = b.max - b.min;
+            let centre = 0.5 * (b.min + b.max);
             Ok(RoomScene {
                 statics: s,
-                dynamics: Vec::new(),
+                dynamics,
                 bbox: (b.min, b.max),
-                capture: 0.5 * (b.min + b.max),
-                light: Vec3::new(b.min.x + 0.25 * size.x, b.max.y - 0.1 * size.y, b.min.z + 0.25 * size.z),
-                light_radius: 0.03 * size.length(),
+                capture: centre,
+                light: centre + size * Vec3::new(0.1875, 1.0, -1.125),
+                light_radius: 0.05 * size.length(),
                 name: path.into(),
             })
         }
@@ -147,34 +198,120 @@ pub(crate) fn run_bake(a: &BakeCubemapArgs) -> Result<()> {
     Ok(())
 }
 
+/// How `render room` and `bench shadows` shadow the light.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Technique {
+    /// One corrected fetch of the static local cubemap per pixel (static
+    /// shadows only).
+    Cubemap,
+    /// A shadow map of every mesh, PCF 5 × 5.
+    Pcf,
+    /// A shadow map of every mesh, PCSS.
+    Pcss,
+    /// The cubemap for the static scene, a PCSS shadow map of what moves.
+    Hybrid,
+    /// The CPU reference: many rays per pixel towards the light's disc.
+    RayTraced,
+}
+
+impl Technique {
+    /// The GPU techniques, in the bench's order.
+    pub(crate) const GPU: [Technique; 4] = [Technique::Cubemap, Technique::Pcf, Technique::Pcss, Technique::Hybrid];
+
+    /// The name on the command line and in the bench.
+    pub(crate) fn name(self) -> &'static str {
+        match self {
+            Technique::Cubemap => "cubemap",
+            Technique::Pcf => "pcf",
+            Technique::Pcss => "pcss",
+            Technique::Hybrid => "hybrid",
+            Technique::RayTraced => "raytraced",
+        }
+    }
+
+    fn parse(s: &str) -> Result<Technique> {
+        [Technique::Cubemap, Technique::Pcf, Technique::Pcss, Technique::Hybrid, Technique::RayTraced]
+            .into_iter()
+            .find(|t| t.name() == s)
+            .ok_or_else(|| bad(format!("--shadows '{s}': expected cubemap, pcf, pcss, hybrid or raytraced")))
+    }
+
+    fn uses_cubemap(self) -> bool {
+        matches!(self, Technique::Cubemap | Technique::Hybrid)
+    }
+}
+
+/// The light and the shadow resources `render room` and `bench shadows` share.
+#[derive(Debug, Clone, Args)]
+pub(crate) struct ShadowArgs {
+    /// The spherical light's centre X,Y,Z (default: outside the built-in room's windows, or outside the scene's −Z
+    /// side like it).
+    #[arg(long, value_name = "X,Y,Z")]
+    pub(crate) light: Option<String>,
+    /// The light's radius (default 0.6 for the room, 5 % of the scene's diagonal otherwise).
+    #[arg(long)]
+    pub(crate) light_radius: Option<f32>,
+    /// A `bake cubemap` folder to use (default: baked now, 256², at the scene's capture point).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) cubemap: Option<PathBuf>,
+    /// Texels per side of the shadow map (pcf, pcss, and hybrid's map of what moves).
+    #[arg(long, default_value_t = 1024)]
+    pub(crate) shadow_map_size: u32,
+    /// Rays per pixel of the ray-traced shadows.
+    #[arg(long, default_value_t = 256)]
+    pub(crate) rays: u32,
+}
+
+impl ShadowArgs {
+    /// The scene with the light of these options, checked.
+    fn scene(&self, scene: &Option<String>) -> Result<RoomScene> {
+        if !(1..=65_536).contains(&self.rays) {
+            return Err(bad(format!("--rays {}: expected 1 to 65536", self.rays)));
+        }
+        if !(16..=8192).contains(&self.shadow_map_size) {
+            return Err(bad(format!("--shadow-map-size {}: expected 16 to 8192 texels", self.shadow_map_size)));
+        }
+        let mut room = load(scene)?;
+        if let Some(l) = &self.light {
+            room.light = parse_vec3("--light", l)?;
+        }
+        if let Some(r) = self.light_radius {
+            if !(r.is_finite() && r > 0.0) {
+                return Err(bad(format!("--light-radius {r}: expected a positive length")));
+            }
+            room.light_radius = r;
+        }
+        Ok(room)
+    }
+
+    fn cube(&self, room: &RoomScene) -> Result<LocalCubemap> {
+        match &self.cubemap {
+            Some(dir) => read_cubemap(dir),
+            None => Ok(bake_local_cubemap(&room.statics, room.capture, room.bbox, 256)),
+        }
+    }
+}
+
 /// `mobivis render room`.
 #[derive(Debug, Args)]
 pub(crate) struct RenderRoomArgs {
-    /// Scene: glTF, OBJ, PLY, OFF, or `room` (the built-in room with windows, the default).
+    /// Scene: glTF, OBJ, PLY, OFF, or `room` (the built-in room with windows, the default) or `gallery` (a second
+    /// built-in interior). In a file, meshes named `dynamic…` move.
     pub(crate) scene: Option<String>,
-    /// The spherical light's centre X,Y,Z (default: outside the built-in room's windows, or above the scene).
-    #[arg(long, value_name = "X,Y,Z")]
-    pub(crate) light: Option<String>,
-    /// The light's radius (default 0.6 for the room, 3 % of the scene's diagonal otherwise).
-    #[arg(long)]
-    pub(crate) light_radius: Option<f32>,
-    /// Shadows: cubemap (one corrected fetch of the static local cubemap per pixel, softened by the mip rule, on
-    /// the GPU in the deferred lighting pass) or raytraced (the reference on the CPU, many rays per pixel against
-    /// every mesh); pcf, pcss and hybrid are not built yet.
+    /// Shadows: cubemap (one corrected fetch of the static local cubemap per pixel, softened by the mip rule: the
+    /// static scene's shadows only), pcf (a shadow map of every mesh, 5×5 PCF), pcss (the same map, PCSS), hybrid
+    /// (the cubemap for the static scene times a PCSS shadow map of what moves), all on the GPU in the deferred
+    /// lighting pass; or raytraced (the reference on the CPU, many rays per pixel against every mesh).
     #[arg(long, default_value = "cubemap")]
     pub(crate) shadows: String,
     /// Render the cubemap's shadows with the CPU twin of the lookup instead of the GPU.
     #[arg(long)]
     pub(crate) cpu: bool,
-    /// A `bake cubemap` folder to use (default: baked now, 256², at the scene's capture point).
-    #[arg(long, value_name = "DIR")]
-    pub(crate) cubemap: Option<PathBuf>,
-    /// Rays per pixel of the ray-traced shadows.
-    #[arg(long, default_value_t = 256)]
-    pub(crate) rays: u32,
     /// Leave out what moves (the built-in room's ball): only the static scene, whose shadows the cubemap holds.
     #[arg(long)]
     pub(crate) static_only: bool,
+    #[command(flatten)]
+    pub(crate) shadow: ShadowArgs,
     /// Image size WxH.
     #[arg(long, default_value = "640x400")]
     pub(crate) size: String,
@@ -183,27 +320,44 @@ pub(crate) struct RenderRoomArgs {
     pub(crate) output: PathBuf,
 }
 
-/// The room showcase of `mobivis demo`: the built-in room's soft shadows
-/// from its local cubemap (baked now, 128²) on the GPU, and ray traced (64
-/// rays per pixel) on the CPU, 320 × 200: the two files and the
-/// milliseconds of each render (the GPU's with its pipelines and upload).
-pub(crate) fn demo(gpu: &mobivis_gpu::Gpu, out: &std::path::Path) -> Result<(PathBuf, PathBuf, f64, f64)> {
+/// What the room showcase of `mobivis demo` wrote.
+pub(crate) struct RoomDemo {
+    /// One image per technique (GPU ones, then the ray-traced reference) and its render's milliseconds.
+    pub(crate) files: Vec<(Technique, PathBuf, f64)>,
+    /// The second interior as a glTF file, for `render room` and `bench shadows`.
+    pub(crate) gallery: PathBuf,
+}
+
+/// The room showcase of `mobivis demo`: the built-in room with its ball,
+/// 320 × 200, shadowed by each GPU technique (local cubemap 128², shadow
+/// maps 1024²) and ray traced on the CPU (64 rays per pixel), and the
+/// gallery written as `gallery.glb`.
+pub(crate) fn demo(gpu: &mobivis_gpu::Gpu, out: &std::path::Path) -> Result<RoomDemo> {
     let room = load(&None)?;
     let view = room_view(&room);
-    let tracer = SceneTracer::new(&room.statics, &room.dynamics);
     let cube = bake_local_cubemap(&room.statics, room.capture, room.bbox, 128);
     let (w, h) = (320, 200);
-    let t = Instant::now();
-    let a = render_room_gpu(gpu, &room, &view, &cube, w, h)?;
-    let ms_cube = t.elapsed().as_secs_f64() * 1e3;
+    let mut files = Vec::new();
+    for t in Technique::GPU {
+        let start = Instant::now();
+        let mut r = RoomGpu::new(gpu, &room, t, Some(&cube), 1024)?;
+        let px = r.render(gpu, &view, w, h, false)?;
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        let f = out.join(format!("room-{}.png", t.name()));
+        mobivis_io::write_png(&f, w, h, &px)?;
+        files.push((t, f, ms));
+    }
+    let tracer = SceneTracer::new(&room.statics, &room.dynamics);
     let occ = occluders(&room.statics, &room.dynamics);
-    let t = Instant::now();
+    let start = Instant::now();
     let (b, _) = render_room_cpu(&tracer, &view, &CpuShadows::RayTraced { occluders: &occ, rays: 64 }, w, h);
-    let ms_traced = t.elapsed().as_secs_f64() * 1e3;
-    let (fa, fb) = (out.join("room-cubemap.png"), out.join("room-raytraced.png"));
-    mobivis_io::write_png(&fa, w, h, &a)?;
-    mobivis_io::write_png(&fb, w, h, &b)?;
-    Ok((fa, fb, ms_cube, ms_traced))
+    let f = out.join("room-raytraced.png");
+    mobivis_io::write_png(&f, w, h, &b)?;
+    files.push((Technique::RayTraced, f, start.elapsed().as_secs_f64() * 1e3));
+    let g = RoomScene::from_synthetic(mobivis_data::synthetic::shadow_gallery(), BUILTIN_GALLERY);
+    let gallery = out.join("gallery.glb");
+    mobivis_io::write_glb(&gallery, &g.all_meshes().0)?;
+    Ok(RoomDemo { files, gallery })
 }
 
 /// The camera of `render room`: from near the +Z wall towards the −Z one,
@@ -247,46 +401,34 @@ pub(crate) fn run_render(a: &RenderRoomArgs) -> Result<()> {
         return Err(bad(format!("{}: the output must be a .png file", a.output.display())));
     }
     let (w, h) = crate::view::parse_size(&a.size)?;
-    if !(1..=65_536).contains(&a.rays) {
-        return Err(bad(format!("--rays {}: expected 1 to 65536", a.rays)));
+    let technique = Technique::parse(&a.shadows)?;
+    if a.cpu && technique != Technique::Cubemap {
+        return Err(bad(format!("--cpu: only the cubemap has a CPU twin (--shadows {})", a.shadows)));
     }
-    match a.shadows.as_str() {
-        "raytraced" | "cubemap" => {}
-        "pcf" | "pcss" | "hybrid" => {
-            return Err(bad(format!("--shadows {}: not built yet (raytraced and cubemap are)", a.shadows)));
-        }
-        s => return Err(bad(format!("--shadows '{s}': expected cubemap, pcf, pcss, hybrid or raytraced"))),
-    }
-    let mut room = load(&a.scene)?;
+    let mut room = a.shadow.scene(&a.scene)?;
     if a.static_only {
         room.dynamics.clear();
     }
-    if let Some(l) = &a.light {
-        room.light = parse_vec3("--light", l)?;
-    }
-    if let Some(r) = a.light_radius {
-        if !(r.is_finite() && r > 0.0) {
-            return Err(bad(format!("--light-radius {r}: expected a positive length")));
-        }
-        room.light_radius = r;
-    }
+    room.check_frustum(technique)?;
     let view = room_view(&room);
-    let tracer = SceneTracer::new(&room.statics, &room.dynamics);
     let t = Instant::now();
-    let (px, on) = if a.shadows == "raytraced" {
-        let occ = occluders(&room.statics, &room.dynamics);
-        (render_room_cpu(&tracer, &view, &CpuShadows::RayTraced { occluders: &occ, rays: a.rays }, w, h).0, "CPU")
-    } else {
-        let cube = match &a.cubemap {
-            Some(dir) => read_cubemap(dir)?,
-            None => bake_local_cubemap(&room.statics, room.capture, room.bbox, 256),
-        };
-        if a.cpu {
+    let (px, on) = match technique {
+        Technique::RayTraced => {
+            let tracer = SceneTracer::new(&room.statics, &room.dynamics);
+            let occ = occluders(&room.statics, &room.dynamics);
+            let rays = a.shadow.rays;
+            (render_room_cpu(&tracer, &view, &CpuShadows::RayTraced { occluders: &occ, rays }, w, h).0, "CPU")
+        }
+        Technique::Cubemap if a.cpu => {
+            let tracer = SceneTracer::new(&room.statics, &room.dynamics);
+            let cube = a.shadow.cube(&room)?;
             (render_room_cpu(&tracer, &view, &CpuShadows::Cubemap(&cube), w, h).0, "CPU")
-        } else {
+        }
+        t => {
+            let cube = if t.uses_cubemap() { Some(a.shadow.cube(&room)?) } else { None };
             let gpu = mobivis_gpu::Gpu::from_env()?;
-            let px = render_room_gpu(&gpu, &room, &view, &cube, w, h)?;
-            (px, "GPU, deferred metallic128")
+            let mut r = RoomGpu::new(&gpu, &room, t, cube.as_ref(), a.shadow.shadow_map_size)?;
+            (r.render(&gpu, &view, w, h, false)?, "GPU, deferred metallic128")
         }
     };
     let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -302,41 +444,105 @@ pub(crate) fn run_render(a: &RenderRoomArgs) -> Result<()> {
     Ok(())
 }
 
-/// The room on the GPU: every mesh (static and moving) through the
-/// deferred metallic128 path, the spherical light as a point light of its
-/// radius shadowed by the local cubemap, the fill light as a constant
-/// environment (the CPU renders' shading, plus GGX specular).
-fn render_room_gpu(
-    gpu: &mobivis_gpu::Gpu,
-    room: &RoomScene,
-    view: &RoomView,
-    cube: &LocalCubemap,
-    w: u32,
-    h: u32,
-) -> Result<Vec<u8>> {
-    use mobivis_render::scene::{PointLight, SceneFrame, SceneRenderer, SceneView, ShadingPath, ToneMap};
-    let mut scene = room.statics.clone();
-    scene.meshes.extend(room.dynamics.iter().cloned());
-    let env = constant_environment(view.ambient / std::f32::consts::PI);
-    let mut r = SceneRenderer::new(gpu, &scene, Some(&env))?;
-    r.set_local_cubemap(gpu, cube)?;
-    let path = ShadingPath::Deferred {
-        layout: mobivis_data::GBufferLayout::Metallic128,
-        normals: mobivis_data::NormalEncoding::Oct,
-    };
-    let pipes = r.pipelines(gpu, path)?;
-    let points =
-        [PointLight { position: view.light, intensity: Vec3::splat(view.intensity), radius: view.light_radius }];
-    let sv = SceneView {
-        eye: view.eye,
-        target: view.target,
-        up: Vec3::Y,
-        fov_y_deg: view.fov_y_deg,
-        near: 0.05,
-        far: 1000.0,
-    };
-    let frame = SceneFrame { view: sv, lights: &[], points: &points, tonemap: ToneMap::None, exposure: 1.0 };
-    Ok(r.render(gpu, &pipes, &frame, w, h)?)
+/// A room on the GPU with one technique's shadows: every mesh (static and
+/// moving) through the deferred metallic128 path, the spherical light as a
+/// point light of its radius, the fill light as a constant environment
+/// (the CPU renders' shading, plus GGX specular).
+struct RoomGpu {
+    renderer: mobivis_render::scene::SceneRenderer,
+    pipes: mobivis_render::scene::PathPipelines,
+}
+
+impl RoomGpu {
+    /// `cube` is needed by the cubemap and the hybrid; `map_size` is the
+    /// shadow map's side.
+    fn new(
+        gpu: &mobivis_gpu::Gpu,
+        room: &RoomScene,
+        technique: Technique,
+        cube: Option<&LocalCubemap>,
+        map_size: u32,
+    ) -> Result<RoomGpu> {
+        use mobivis_render::scene::{SceneRenderer, ShadingPath, ShadowFilter, ShadowMapSettings};
+        let (scene, moving) = room.all_meshes();
+        room.check_frustum(technique)?;
+        let env = constant_environment(room_view(room).ambient / std::f32::consts::PI);
+        let mut renderer = SceneRenderer::new(gpu, &scene, Some(&env))?;
+        if technique.uses_cubemap() {
+            renderer.set_local_cubemap(
+                gpu,
+                cube.ok_or_else(|| anyhow::anyhow!("the {} needs a cubemap", technique.name()))?,
+            )?;
+        }
+        let (filter, casters) = match technique {
+            Technique::Pcf => (ShadowFilter::PCF5, (0..scene.meshes.len()).collect()),
+            Technique::Pcss => (ShadowFilter::PCSS, (0..scene.meshes.len()).collect()),
+            Technique::Hybrid => (ShadowFilter::PCSS, moving),
+            _ => (ShadowFilter::PCF5, Vec::new()),
+        };
+        if !casters.is_empty() {
+            renderer.set_shadow_map(gpu, Some(&ShadowMapSettings { size: map_size, filter, casters }))?;
+        }
+        let path = ShadingPath::Deferred {
+            layout: mobivis_data::GBufferLayout::Metallic128,
+            normals: mobivis_data::NormalEncoding::Oct,
+        };
+        let pipes = renderer.pipelines(gpu, path)?;
+        Ok(RoomGpu { renderer, pipes })
+    }
+
+    fn frame_parts(view: &RoomView) -> ([mobivis_render::scene::PointLight; 1], mobivis_render::scene::SceneView) {
+        use mobivis_render::scene::{PointLight, SceneView};
+        let points =
+            [PointLight { position: view.light, intensity: Vec3::splat(view.intensity), radius: view.light_radius }];
+        let sv = SceneView {
+            eye: view.eye,
+            target: view.target,
+            up: Vec3::Y,
+            fov_y_deg: view.fov_y_deg,
+            near: 0.05,
+            far: 1000.0,
+        };
+        (points, sv)
+    }
+
+    /// One frame's RGBA8 pixels: colour, or with `visibility` the light's
+    /// visibility (sRGB encoded).
+    fn render(&mut self, gpu: &mobivis_gpu::Gpu, view: &RoomView, w: u32, h: u32, visibility: bool) -> Result<Vec<u8>> {
+        use mobivis_render::scene::{SceneFrame, ToneMap};
+        self.renderer.set_visibility_output(visibility);
+        let (points, sv) = Self::frame_parts(view);
+        let frame = SceneFrame { view: sv, lights: &[], points: &points, tonemap: ToneMap::None, exposure: 1.0 };
+        Ok(self.renderer.render(gpu, &self.pipes, &frame, w, h)?)
+    }
+
+    /// The wall milliseconds of `frames` frames into `target` after
+    /// `warmup`, each from submit to the GPU being idle (the shadow map's
+    /// pass, when there is one, included).
+    fn time(
+        &mut self,
+        gpu: &mobivis_gpu::Gpu,
+        view: &RoomView,
+        target: &mobivis_gpu::OffscreenTarget,
+        warmup: u32,
+        frames: u32,
+    ) -> Result<Vec<f64>> {
+        use mobivis_render::scene::{SceneFrame, ToneMap};
+        self.renderer.set_visibility_output(false);
+        let (points, sv) = Self::frame_parts(view);
+        let frame = SceneFrame { view: sv, lights: &[], points: &points, tonemap: ToneMap::None, exposure: 1.0 };
+        let mut ms = Vec::new();
+        for i in 0..warmup + frames {
+            let t = Instant::now();
+            self.renderer.render_into(gpu, &self.pipes, &frame, target)?;
+            gpu.wait()?;
+            if i >= warmup {
+                ms.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        ms.sort_by(f64::total_cmp);
+        Ok(ms)
+    }
 }
 
 /// A constant environment of radiance `l` (irradiance `π·l` everywhere),
@@ -348,5 +554,201 @@ fn constant_environment(l: f32) -> mobivis_render::scene::SceneEnvironment {
         sh9: cpu::project_sh9(&cube),
         ggx: cpu::ggx_prefilter(&cube, 16, 3, 16),
         dfg: (32, cpu::dfg_lut(32, 64)),
+    }
+}
+
+/// `mobivis bench shadows`.
+#[derive(Debug, Args)]
+pub(crate) struct BenchShadowsArgs {
+    /// Scene: glTF, OBJ, PLY, OFF, or `room` (the built-in room, the default) or `gallery`. In a file, meshes named
+    /// `dynamic…` move.
+    pub(crate) scene: Option<String>,
+    #[command(flatten)]
+    pub(crate) shadow: ShadowArgs,
+    /// Frame size of the timed frames WxH.
+    #[arg(long, default_value = "960x600")]
+    pub(crate) size: String,
+    /// Image size of the error measurement against the ray-traced reference (traced on the CPU).
+    #[arg(long, default_value = "320x200")]
+    pub(crate) psnr_size: String,
+    /// Timed frames per technique.
+    #[arg(long, default_value_t = 30)]
+    pub(crate) frames: u32,
+    /// Untimed frames first.
+    #[arg(long, default_value_t = 3)]
+    pub(crate) warmup: u32,
+    /// Write the bench JSON here: runs mobivis/none, mobivis/cubemap, mobivis/pcf, mobivis/pcss, mobivis/hybrid
+    /// (ms_p50, psnr_vs_reference, …) and mobivis/raytraced (the reference's CPU time).
+    #[arg(long, value_name = "OUT.json")]
+    pub(crate) json: Option<PathBuf>,
+}
+
+/// The light's visibility the ray-traced reference gives at the surface
+/// point behind each pixel centre of `view` (`None`: no surface, or one
+/// facing away from the light), with every mesh of `room` occluding.
+fn reference_visibility(room: &RoomScene, view: &RoomView, w: u32, h: u32, rays: u32) -> Vec<Option<f32>> {
+    use mobivis_bake::local_cubemap::area_light_visibility;
+    let tracer = SceneTracer::new(&room.statics, &room.dynamics);
+    let occ = occluders(&room.statics, &room.dynamics);
+    view.pixel_rays(w, h)
+        .into_iter()
+        .map(|d| {
+            let hit = tracer.hit(view.eye, d, f32::INFINITY)?;
+            let p = view.eye + hit.t * d;
+            (hit.normal.dot(view.light - p) > 0.0)
+                .then(|| area_light_visibility(&occ, p, hit.normal, view.light, view.light_radius, rays))
+        })
+        .collect()
+}
+
+/// PSNR (dB, peak 1) of the visibility decoded from `got` (sRGB RGBA8)
+/// against `want` over the pixels `want` has, all of them and those in the
+/// reference's penumbra (0.02 < v < 0.98); and the two pixel counts.
+fn visibility_psnr(got: &[u8], want: &[Option<f32>]) -> ((f64, usize), (f64, usize)) {
+    let decode = |c: u8| -> f64 {
+        let v = c as f64 / 255.0;
+        if v <= 0.04045 { v / 12.92 } else { ((v + 0.055) / 1.055).powf(2.4) }
+    };
+    let (mut all, mut pen) = ((0.0f64, 0usize), (0.0f64, 0usize));
+    for (i, w) in want.iter().enumerate() {
+        let Some(w) = *w else { continue };
+        let e = (decode(got[4 * i]) - w as f64).powi(2);
+        all = (all.0 + e, all.1 + 1);
+        if w > 0.02 && w < 0.98 {
+            pen = (pen.0 + e, pen.1 + 1);
+        }
+    }
+    let db = |(sum, n): (f64, usize)| {
+        let mse = sum / n.max(1) as f64;
+        if n == 0 {
+            f64::NAN
+        } else if mse <= 0.0 {
+            99.0
+        } else {
+            (10.0 * (1.0 / mse).log10()).min(99.0)
+        }
+    };
+    ((db(all), all.1), (db(pen), pen.1))
+}
+
+/// Runs `mobivis bench shadows`.
+pub(crate) fn run_bench(a: &BenchShadowsArgs) -> Result<()> {
+    let (w, h) = crate::view::parse_size(&a.size)?;
+    let (pw, ph) = crate::view::parse_size(&a.psnr_size)?;
+    if !(1..=10_000).contains(&a.frames) {
+        return Err(bad(format!("--frames {}: expected 1 to 10000", a.frames)));
+    }
+    let room = a.shadow.scene(&a.scene)?;
+    for t in Technique::GPU {
+        room.check_frustum(t)?;
+    }
+    let mut still = room.clone();
+    still.dynamics.clear();
+    let view = room_view(&room);
+    let t = Instant::now();
+    let cube = a.shadow.cube(&room)?;
+    let bake_ms = t.elapsed().as_secs_f64() * 1e3;
+    let t = Instant::now();
+    let want = reference_visibility(&room, &view, pw, ph, a.shadow.rays);
+    let traced_ms = t.elapsed().as_secs_f64() * 1e3;
+    let want_still = reference_visibility(&still, &view, pw, ph, a.shadow.rays);
+    let gpu = mobivis_gpu::Gpu::from_env()?;
+    let caps = gpu.capabilities();
+    let target = mobivis_gpu::OffscreenTarget::new(&gpu, w, h, "bench shadows target")?;
+    println!(
+        "{}: {} static + {} moving meshes, light r = {} at {}; {w}×{h} on {} ({}), {} frames after {} warm-up; error at {pw}×{ph} against {} rays per pixel",
+        room.name,
+        room.statics.meshes.len(),
+        room.dynamics.len(),
+        room.light_radius,
+        room.light,
+        caps.adapter,
+        caps.backend,
+        a.frames,
+        a.warmup,
+        a.shadow.rays
+    );
+    println!(
+        "{:<18} {:>8} {:>8} {:>8} {:>10} {:>12} {:>10} {:>13}",
+        "run", "ms_p50", "ms_p95", "taps", "PSNR dB", "penumbra dB", "static dB", "static pen dB"
+    );
+    let mut runs = Vec::new();
+    let mut p50 = std::collections::BTreeMap::new();
+    let none = [None::<Technique>];
+    for t in none.into_iter().chain(Technique::GPU.map(Some)) {
+        let (name, make) = match t {
+            None => ("none", Technique::Pcf),
+            Some(t) => (t.name(), t),
+        };
+        let build = |r: &RoomScene| -> Result<RoomGpu> {
+            let mut g = RoomGpu::new(&gpu, r, make, Some(&cube), a.shadow.shadow_map_size)?;
+            if t.is_none() {
+                g.renderer.set_shadow_map(&gpu, None)?;
+            }
+            Ok(g)
+        };
+        let mut g = build(&room)?;
+        let ms = g.time(&gpu, &view, &target, a.warmup, a.frames)?;
+        let ((psnr, pixels), (pen, pen_pixels)) = visibility_psnr(&g.render(&gpu, &view, pw, ph, true)?, &want);
+        let mut gs = build(&still)?;
+        let ((psnr_s, _), (pen_s, pen_pixels_s)) = visibility_psnr(&gs.render(&gpu, &view, pw, ph, true)?, &want_still);
+        let taps = match t {
+            None => 0,
+            Some(Technique::Cubemap) => 1,
+            Some(Technique::Pcf) => mobivis_render::scene::ShadowFilter::PCF5.taps(),
+            Some(Technique::Pcss) => mobivis_render::scene::ShadowFilter::PCSS.taps(),
+            Some(_) => 1 + mobivis_render::scene::ShadowFilter::PCSS.taps() * (!room.dynamics.is_empty()) as u32,
+        };
+        let (m50, m95) = (crate::bench::percentile(&ms, 0.5), crate::bench::percentile(&ms, 0.95));
+        p50.insert(name, m50);
+        println!(
+            "{:<18} {m50:>8.2} {m95:>8.2} {taps:>8} {psnr:>10.2} {pen:>12.2} {psnr_s:>10.2} {pen_s:>13.2}",
+            format!("mobivis/{name}")
+        );
+        runs.push(json!({
+            "name": format!("mobivis/{name}"),
+            "ms_p50": m50,
+            "ms_p95": m95,
+            "frames": a.frames,
+            "width": w,
+            "height": h,
+            "fetches_per_pixel": taps,
+            "psnr_vs_reference": psnr,
+            "psnr_penumbra": pen,
+            "psnr_static": psnr_s,
+            "psnr_static_penumbra": pen_s,
+            "pixels_compared": pixels,
+            "penumbra_pixels": pen_pixels,
+            "static_penumbra_pixels": pen_pixels_s,
+            "psnr_width": pw,
+            "psnr_height": ph,
+            "shadow_map_size": matches!(t, Some(Technique::Pcf | Technique::Pcss | Technique::Hybrid)).then_some(a.shadow.shadow_map_size),
+            "cubemap_size": t.is_some_and(Technique::uses_cubemap).then(|| cube.alpha.size()),
+        }));
+    }
+    println!(
+        "{:<18} {traced_ms:>8.0} {:>8} {:>8} {:>10} {:>12} {:>10} {:>13}",
+        "mobivis/raytraced", "", a.shadow.rays, "ref", "ref", "ref", "ref"
+    );
+    runs.push(json!({
+        "name": "mobivis/raytraced",
+        "ms_p50": traced_ms,
+        "frames": 1,
+        "on": "CPU",
+        "width": pw,
+        "height": ph,
+        "rays_per_pixel": a.shadow.rays,
+    }));
+    let (c, p) = (p50["cubemap"], p50["pcf"]);
+    let base = p50["none"];
+    println!(
+        "cubemap / pcf frame time: {:.3} (shadow cost over no shadows: cubemap {:.2} ms, pcf {:.2} ms); cubemap baked in {bake_ms:.0} ms",
+        c / p,
+        c - base,
+        p - base
+    );
+    match &a.json {
+        Some(path) => crate::bench::write_bench_json(path, "shadows", caps, &room.name, runs),
+        None => Ok(()),
     }
 }

@@ -306,15 +306,37 @@ fn demo_renders_every_mode_of_both_datasets() {
         .map(|s| s.split('→').filter_map(|d| d.trim().trim_end_matches('°').parse().ok()).collect())
         .unwrap_or_default();
     assert!(degrees.len() == 2 && degrees[1] < 0.5 * degrees[0], "no alignment in: {line}");
-    // The room's soft shadows, from the cubemap and ray traced: both show
-    // the sunlit patch and the shade around it.
-    for name in ["room-cubemap.png", "room-raytraced.png"] {
-        let img = read_png(&dir.join(name));
+    // The room's soft shadows by every technique: each shows the sunlit
+    // patch and the shade around it, and the hybrid (which shadows the
+    // ball) is closer to the ray-traced image than the cubemap alone.
+    let mut imgs = std::collections::HashMap::new();
+    for t in ["cubemap", "pcf", "pcss", "hybrid", "raytraced"] {
+        let name = format!("room-{t}.png");
+        let img = read_png(&dir.join(&name));
         let lum: Vec<u8> = img.pixels().map(|p| p[1]).collect();
         let (lo, hi) = (lum.iter().min().unwrap(), lum.iter().max().unwrap());
         assert!(img.dimensions() == (320, 200) && hi - lo > 100, "{name}: {lo}…{hi}");
-        assert!(table.contains(name), "the table lists {name}");
+        assert!(table.contains(&name), "the table lists {name}");
+        imgs.insert(t, img);
     }
+    // The floor (the lower 40 % of rows; the windows show the environment
+    // on the GPU, a sky on the CPU).
+    let floor_rmse = |t: &str| {
+        let (a, b) = (&imgs[t], &imgs["raytraced"]);
+        let (mut se, mut n) = (0f64, 0f64);
+        for y in 120..200 {
+            for x in 0..320 {
+                let d = f64::from(a.get_pixel(x, y)[1]) - f64::from(b.get_pixel(x, y)[1]);
+                se += d * d;
+                n += 1.0;
+            }
+        }
+        (se / n).sqrt()
+    };
+    let (hybrid, cubemap) = (floor_rmse("hybrid"), floor_rmse("cubemap"));
+    assert!(hybrid < cubemap, "floor RMSE against the ray-traced room: hybrid {hybrid:.1}, cubemap {cubemap:.1}");
+    let glb = std::fs::read(dir.join("gallery.glb")).expect("the demo writes gallery.glb");
+    assert!(glb.starts_with(b"glTF") && table.contains("gallery.glb"), "gallery.glb is a listed GLB");
 }
 
 #[test]

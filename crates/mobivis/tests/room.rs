@@ -91,7 +91,11 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         vec!["bake", "cubemap", "--bbox", "1,1,1,0,2,2", "-o", out.to_str().unwrap()],
         vec!["bake", "cubemap", "missing.glb", "-o", out.to_str().unwrap()],
         vec!["render", "room", "--shadows", "soft", "-o", png.to_str().unwrap()],
-        vec!["render", "room", "--shadows", "pcf", "-o", png.to_str().unwrap()],
+        vec!["render", "room", "--shadows", "pcf", "--shadow-map-size", "3", "-o", png.to_str().unwrap()],
+        vec!["render", "room", "--shadows", "pcss", "--cpu", "-o", png.to_str().unwrap()],
+        vec!["render", "room", "--shadows", "pcf", "--light", "0,1.5,0", "-o", png.to_str().unwrap()],
+        vec!["bench", "shadows", "missing.glb", "--json", png.to_str().unwrap()],
+        vec!["bench", "shadows", "--frames", "0", "--json", png.to_str().unwrap()],
         vec!["render", "room", "--light-radius=-1", "-o", png.to_str().unwrap()],
         vec!["render", "room", "--cubemap", "/nonexistent", "-o", png.to_str().unwrap()],
     ] {
@@ -101,4 +105,81 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
         assert!(!out.exists() && !png.exists(), "{args:?} left output");
     }
+}
+
+/// `bench shadows` on the built-in gallery and on the same gallery as a
+/// glTF file (its `dynamic…` meshes move): the same figures, every run of
+/// the contract, and the techniques' errors ordered as they must be — the
+/// hybrid beats the cubemap alone (which misses what moves), PCSS beats PCF
+/// in the penumbra, and on the static scene the cubemap's penumbra is no
+/// worse than PCF's.
+#[test]
+fn bench_shadows_on_the_gallery_and_its_gltf() {
+    if mobivis_gpu::test_gpu().is_none() {
+        return;
+    }
+    let dir = scratch("bench");
+    let glb = dir.join("gallery.glb");
+    let g = mobivis_data::synthetic::shadow_gallery();
+    let mut scene = g.statics.clone();
+    scene.meshes.extend(g.dynamics.iter().cloned());
+    mobivis_io::write_glb(&glb, &scene).unwrap();
+    let light = format!("--light={},{},{}", g.light.x, g.light.y, g.light.z);
+    let radius = g.light_radius.to_string();
+    let bench = |scene: &str, name: &str| -> serde_json::Value {
+        let json = dir.join(format!("{name}.json"));
+        let o = mobivis(&[
+            "bench",
+            "shadows",
+            scene,
+            &light,
+            "--light-radius",
+            &radius,
+            "--frames",
+            "2",
+            "--warmup",
+            "1",
+            "--size",
+            "160x100",
+            "--psnr-size",
+            "160x100",
+            "--rays",
+            "64",
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{scene}: {}", stderr(&o));
+        let out = String::from_utf8_lossy(&o.stdout).to_string();
+        assert!(out.contains("13 static + 2 moving meshes"), "{scene}: {out}");
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let builtin = bench("gallery", "builtin");
+    let file = bench(glb.to_str().unwrap(), "file");
+    assert_eq!(builtin["bench"], "shadows");
+    let run = |doc: &serde_json::Value, name: &str, key: &str| -> f64 {
+        let r =
+            doc["runs"].as_array().unwrap().iter().find(|r| r["name"] == name).unwrap_or_else(|| panic!("no {name}"));
+        r[key].as_f64().unwrap_or_else(|| panic!("{name}: no {key}"))
+    };
+    for name in ["mobivis/none", "mobivis/cubemap", "mobivis/pcf", "mobivis/pcss", "mobivis/hybrid"] {
+        assert!(run(&builtin, name, "ms_p50") > 0.0);
+        let (a, b) = (run(&builtin, name, "psnr_vs_reference"), run(&file, name, "psnr_vs_reference"));
+        assert!((a - b).abs() < 0.05, "{name}: built-in {a:.2} dB, glTF {b:.2} dB");
+    }
+    assert!(run(&builtin, "mobivis/raytraced", "ms_p50") > 0.0);
+    let p = |name: &str, key: &str| run(&builtin, name, key);
+    eprintln!(
+        "PSNR: none {:.1}, cubemap {:.1}, pcf {:.1}, pcss {:.1}, hybrid {:.1}; static penumbra: cubemap {:.1}, pcf {:.1}",
+        p("mobivis/none", "psnr_vs_reference"),
+        p("mobivis/cubemap", "psnr_vs_reference"),
+        p("mobivis/pcf", "psnr_vs_reference"),
+        p("mobivis/pcss", "psnr_vs_reference"),
+        p("mobivis/hybrid", "psnr_vs_reference"),
+        p("mobivis/cubemap", "psnr_static_penumbra"),
+        p("mobivis/pcf", "psnr_static_penumbra")
+    );
+    assert!(p("mobivis/none", "psnr_vs_reference") + 10.0 < p("mobivis/pcf", "psnr_vs_reference"));
+    assert!(p("mobivis/hybrid", "psnr_vs_reference") > p("mobivis/cubemap", "psnr_vs_reference") + 1.0);
+    assert!(p("mobivis/pcss", "psnr_penumbra") > p("mobivis/pcf", "psnr_penumbra") + 3.0);
+    assert!(p("mobivis/cubemap", "psnr_static_penumbra") > p("mobivis/pcf", "psnr_static_penumbra") - 1.0);
 }

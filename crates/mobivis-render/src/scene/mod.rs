@@ -12,6 +12,7 @@
 mod bandwidth;
 mod gbuffer;
 pub(crate) mod renderer;
+mod shadow_map;
 
 pub use bandwidth::{Coverage, PassTraffic, traffic};
 pub use gbuffer::{GBuffer, PACK_WGSL, attachments_in_use, gbuffer_round_trip, output_wgsl, probe_wgsl, wgpu_format};
@@ -19,6 +20,7 @@ pub use renderer::{
     DirectionalLight, LightmapFormat, PathPipelines, PointLight, RGBM_RANGE, SceneEnvironment, SceneFrame,
     SceneRenderer, SceneView, ShadingPath, ToneMap, lighting_wgsl, mesh_wgsl, tonemap_wgsl,
 };
+pub use shadow_map::{LightFrustum, ShadowFilter, ShadowMapSettings, light_frustum};
 
 /// A one-mip 2D texture of `w × h` texels, created inside an error scope.
 fn texture(

@@ -15,6 +15,7 @@ use mobivis_data::mesh::{Aabb, Lightmap, Scene, Texture};
 use mobivis_gpu::{Gpu, GpuError, OffscreenTarget, wgpu};
 
 use super::gbuffer::{GBuffer, PACK_WGSL, output_wgsl, wgpu_format};
+use super::shadow_map::{LightFrustum, ShadowMap, ShadowMapSettings, light_frustum};
 use super::{begin_pass, clear_to, fullscreen, target_2d, texture_2d};
 use crate::env::GpuCubemap;
 
@@ -244,6 +245,9 @@ impl SceneView {
 }
 
 struct GpuMesh {
+    /// Its index in the scene, and its bounds.
+    source: usize,
+    bounds: Aabb,
     double_sided: bool,
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
@@ -269,6 +273,12 @@ pub struct SceneRenderer {
     /// and, once set, its uniform words.
     shadow_cube: GpuCubemap,
     shadow: Option<[f32; 12]>,
+    /// The shadow map of the first point light, where set, and the 1²
+    /// stand-in depth map and the comparison sampler the frame group binds.
+    shadow_map: Option<ShadowMap>,
+    no_shadow_map: wgpu::TextureView,
+    compare_sampler: wgpu::Sampler,
+    visibility_output: bool,
     irradiance: Sh9,
     ggx_mips: u32,
     has_env: bool,
@@ -333,16 +343,17 @@ fn buffer(gpu: &Gpu, label: &str, bytes: &[u8], usage: wgpu::BufferUsages) -> Re
 }
 
 /// Bytes of the frame uniform (`Frame` in shade.wgsl).
-const FRAME_BYTES: usize = 624;
+const FRAME_BYTES: usize = 736;
 
 /// The frame group: the uniform, the GGX cube, the DFG table, the local
-/// cubemap of shadows, and the environment sampler.
+/// cubemap of shadows, the shadow map (twice: for comparisons and as
+/// float), the environment sampler and the shadow map's comparison sampler.
 fn frame_bind_group(
     gpu: &Gpu,
     layout: &wgpu::BindGroupLayout,
     uniform: &wgpu::Buffer,
-    [ggx, dfg, shadow]: [&wgpu::TextureView; 3],
-    sampler: &wgpu::Sampler,
+    [ggx, dfg, shadow, map]: [&wgpu::TextureView; 4],
+    [sampler, compare]: [&wgpu::Sampler; 2],
 ) -> wgpu::BindGroup {
     gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("scene frame group"),
@@ -353,6 +364,9 @@ fn frame_bind_group(
             wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(dfg) },
             wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::Sampler(sampler) },
             wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(shadow) },
+            wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(map) },
+            wgpu::BindGroupEntry { binding: 6, resource: wgpu::BindingResource::TextureView(map) },
+            wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::Sampler(compare) },
         ],
     })
 }
@@ -556,6 +570,17 @@ impl SceneRenderer {
                 entry(2, frag, tex_ty(wgpu::TextureViewDimension::D2, true)),
                 entry(3, frag, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering)),
                 entry(4, frag, tex_ty(wgpu::TextureViewDimension::Cube, true)),
+                entry(
+                    5,
+                    frag,
+                    wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                ),
+                entry(6, frag, tex_ty(wgpu::TextureViewDimension::D2, false)),
+                entry(7, frag, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison)),
             ],
         });
         let material_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -607,12 +632,28 @@ impl SceneRenderer {
             ..Default::default()
         });
         let shadow_cube = GpuCubemap::upload(gpu, &Cubemap::from_fn(1, |_| [0.0; 3]))?;
+        let no_shadow_map = target_2d(
+            gpu,
+            "scene no shadow map",
+            1,
+            1,
+            wgpu::TextureFormat::Depth32Float,
+            wgpu::TextureUsages::TEXTURE_BINDING,
+        )?
+        .create_view(&Default::default());
+        let compare_sampler = dev.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("scene shadow map sampler"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
         let frame_group = frame_bind_group(
             gpu,
             &frame_layout,
             &frame_buffer,
-            [&ggx_view, &dfg_view, &shadow_cube.view],
-            &env_sampler,
+            [&ggx_view, &dfg_view, &shadow_cube.view, &no_shadow_map],
+            [&env_sampler, &compare_sampler],
         );
         // Textures and materials.
         let views: Vec<wgpu::TextureView> = scene
@@ -748,6 +789,8 @@ impl SceneRenderer {
             });
             lightmapped += lm.is_some() as usize;
             meshes.push(GpuMesh {
+                source: i,
+                bounds: m.bounds(),
                 double_sided: mats[material].double_sided,
                 vertices,
                 indices,
@@ -772,6 +815,10 @@ impl SceneRenderer {
             env_sampler,
             shadow_cube,
             shadow: None,
+            shadow_map: None,
+            no_shadow_map,
+            compare_sampler,
+            visibility_output: false,
             irradiance,
             ggx_mips,
             has_env: env.is_some(),
@@ -801,14 +848,68 @@ impl SceneRenderer {
             c.z,
             cube.alpha.mip_count() as f32,
         ]);
+        self.rebind_frame(gpu);
+        gpu.check("local cubemap upload")
+    }
+
+    /// Shadows the first point light with a shadow map of `settings`: a
+    /// depth pass from the light over the caster meshes before each frame
+    /// (a frustum fitted to their bounding sphere, which the light must be
+    /// outside), filtered with PCF or PCSS in the forward and the deferred
+    /// lighting pass alike. With a local cubemap set too, the light takes
+    /// both shadows: the hybrid of static cubemap and dynamic casters.
+    /// `None` takes the shadow map away.
+    pub fn set_shadow_map(&mut self, gpu: &Gpu, settings: Option<&ShadowMapSettings>) -> Result<(), GpuError> {
+        self.shadow_map = match settings {
+            None => None,
+            Some(s) => {
+                let casters: Vec<usize> =
+                    (0..self.meshes.len()).filter(|&k| s.casters.contains(&self.meshes[k].source)).collect();
+                let bounds = casters.iter().fold(Aabb::EMPTY, |b, &k| b.union(self.meshes[k].bounds));
+                Some(ShadowMap::new(gpu, s, casters, bounds)?)
+            }
+        };
+        self.rebind_frame(gpu);
+        gpu.check("shadow map")
+    }
+
+    /// Renders, instead of colour, the visibility of the first point light
+    /// under its shadows (1 lit, 0 shadowed; 1 where the surface faces away
+    /// from it; sRGB-encoded like colour, so with [`ToneMap::None`] and
+    /// exposure 1 the pixel decodes to the visibility): to measure shadows.
+    pub fn set_visibility_output(&mut self, on: bool) {
+        self.visibility_output = on;
+    }
+
+    /// Rebuilds the frame group over the current shadow textures.
+    fn rebind_frame(&mut self, gpu: &Gpu) {
+        let map = self.shadow_map.as_ref().map(|m| &m.view).unwrap_or(&self.no_shadow_map);
         self.frame_group = frame_bind_group(
             gpu,
             &self.frame_layout,
             &self.frame_buffer,
-            [&self.ggx_view, &self.dfg_view, &self.shadow_cube.view],
-            &self.env_sampler,
+            [&self.ggx_view, &self.dfg_view, &self.shadow_cube.view, map],
+            [&self.env_sampler, &self.compare_sampler],
         );
-        gpu.check("local cubemap upload")
+    }
+
+    /// The shadow map's frustum for `frame` and the light's slot: `None`
+    /// without a shadow map, casters or point light; an error where the
+    /// light is inside its casters' bounding sphere.
+    fn shadow_frustum(&self, frame: &SceneFrame<'_>) -> Result<Option<(LightFrustum, f32, usize)>, GpuError> {
+        let (Some(m), Some(p)) = (&self.shadow_map, frame.points.first()) else { return Ok(None) };
+        if m.casters.is_empty() || frame.lights.len() >= 4 {
+            return Ok(None);
+        }
+        match light_frustum(p.position, &m.bounds) {
+            Some(f) => Ok(Some((f, p.radius, frame.lights.len()))),
+            None => Err(GpuError::Unsupported(format!(
+                "the shadow map's light at {} is inside its casters' bounding sphere (centre {}, radius {:.3}): one frustum cannot hold them",
+                p.position,
+                m.bounds.center(),
+                m.bounds.size().length() * 0.5
+            ))),
+        }
     }
 
     /// Creates the pipelines of `path` (fails with [`GpuError::Unsupported`]
@@ -1081,6 +1182,12 @@ impl SceneRenderer {
             u.extend([c.x, c.y, c.z, *r]);
         }
         u.extend(self.shadow.unwrap_or([0.0; 12]));
+        match (&self.shadow_map, self.shadow_frustum(frame).ok().flatten()) {
+            (Some(m), Some((f, radius, _))) => u.extend(m.words(&f, radius)),
+            _ => u.extend([0.0; 24]),
+        }
+        let first_point = if points.is_empty() || lights.len() >= 4 { -1.0 } else { lights.len() as f32 };
+        u.extend([first_point, self.visibility_output as u32 as f32, 0.0, 0.0]);
         gpu.queue.write_buffer(&self.frame_buffer, 0, bytemuck::cast_slice(&u));
     }
 
@@ -1100,6 +1207,14 @@ impl SceneRenderer {
             pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..m.count, 0, 0..1);
         }
+    }
+
+    /// Binds and draws uploaded mesh `k`'s vertices only (the shadow map's pass).
+    fn draw_mesh_geometry(&self, pass: &mut wgpu::RenderPass<'_>, k: usize) {
+        let m = &self.meshes[k];
+        pass.set_vertex_buffer(0, m.vertices.slice(..));
+        pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.draw_indexed(0..m.count, 0, 0..1);
     }
 
     /// Renders one frame of `w × h` along `pipes`' path and returns its RGBA8 pixels (sRGB encoded).
@@ -1194,6 +1309,7 @@ impl SceneRenderer {
         target: &OffscreenTarget,
     ) -> Result<(), GpuError> {
         let (w, h) = (target.width, target.height);
+        let light = self.shadow_frustum(frame)?;
         self.write_frame(gpu, frame, w, h);
         let mut cache = pipes.targets.lock().unwrap_or_else(|e| e.into_inner());
         if cache.as_ref().is_none_or(|t| (t.width, t.height) != (w, h)) {
@@ -1203,6 +1319,9 @@ impl SceneRenderer {
         let dev = &gpu.device;
         gpu.scoped("scene frame", || {
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scene frame") });
+            if let (Some(m), Some((f, _, _))) = (&self.shadow_map, &light) {
+                m.record(gpu, &mut enc, f, |pass, k| self.draw_mesh_geometry(pass, k));
+            }
             match pipes.path {
                 ShadingPath::Forward => {
                     let depth = Some(depth_attachment(t.depth_view(), wgpu::StoreOp::Discard));

@@ -31,6 +31,15 @@ struct Frame {
     shadow_min: vec4<f32>,
     shadow_max: vec4<f32>,
     shadow_capture: vec4<f32>,
+    // The shadow map of one point light (scene::shadow_map): world → light
+    // clip; x = filter (0 none, 1 PCF, 2 PCSS), y = size, z = PCF kernel
+    // side or PCSS filter taps, w = PCSS blocker taps; x = near, y = far,
+    // z = tan(fov / 2), w = the light's radius; x = the first point
+    // light's slot (−1: none), y = 1: output that light's visibility.
+    shadow_vp: mat4x4<f32>,
+    shadow_map: vec4<f32>,
+    shadow_map_light: vec4<f32>,
+    shadow_map_slot: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> frame: Frame;
@@ -38,6 +47,10 @@ struct Frame {
 @group(0) @binding(2) var env_dfg: texture_2d<f32>;
 @group(0) @binding(3) var env_sampler: sampler;
 @group(0) @binding(4) var shadow_cube: texture_cube<f32>;
+// The shadow map, for comparisons and (as float) for PCSS's blocker search.
+@group(0) @binding(5) var shadow_depth: texture_depth_2d;
+@group(0) @binding(6) var shadow_depth_raw: texture_2d<f32>;
+@group(0) @binding(7) var shadow_cmp: sampler_comparison;
 
 fn sh_irradiance(n: vec3<f32>) -> vec3<f32> {
     let x = n.x;
@@ -102,6 +115,115 @@ fn local_shadow(p: vec3<f32>, light: vec3<f32>, radius: f32) -> f32 {
     return 1.0 - textureSampleLevel(shadow_cube, env_sampler, dir, lod).a;
 }
 
+// Point k of n of a Vogel (golden-angle) spiral filling the unit disc evenly.
+fn vogel(k: u32, n: u32) -> vec2<f32> {
+    let r = sqrt((f32(k) + 0.5) / f32(n));
+    let a = f32(k) * 2.3999632;
+    return r * vec2<f32>(cos(a), sin(a));
+}
+
+// Distance along the light's axis of a stored depth (right-handed, depth in [0, 1]).
+fn shadow_linear(d: f32) -> f32 {
+    let n = frame.shadow_map_light.x;
+    let f = frame.shadow_map_light.y;
+    return n * f / (f - d * (f - n));
+}
+
+// Visibility of the shadow map's light from `p` (normal `nrm`): PCF over a
+// k × k grid of bilinear comparisons one texel apart, or PCSS: the mean
+// blocker depth z_b over the region the light's disc is seen through, then
+// comparisons over a disc of the penumbra's radius R·(z_r − z_b)/(z_r·z_b)
+// (in units of the map at depth 1). 1 outside the frustum.
+fn map_shadow(p: vec3<f32>, nrm: vec3<f32>) -> f32 {
+    let size = frame.shadow_map.y;
+    let tan_half = frame.shadow_map_light.z;
+    // Normal offset: 1.5 texels at the receiver's distance, against acne.
+    let z0 = (frame.shadow_vp * vec4<f32>(p, 1.0)).w;
+    let q = p + nrm * (3.0 * z0 * tan_half / size);
+    let c = frame.shadow_vp * vec4<f32>(q, 1.0);
+    if (c.w <= 0.0) {
+        return 1.0;
+    }
+    // Receivers beyond the far plane (the frustum holds the casters, not
+    // every receiver) compare at depth 1: any caster in front shadows them.
+    let ndc = vec3<f32>(c.xy / c.w, min(c.z / c.w, 1.0));
+    let uv = vec2<f32>(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
+    if (any(uv < vec2<f32>(0.0)) || any(uv > vec2<f32>(1.0))) {
+        return 1.0;
+    }
+    let texel = 1.0 / size;
+    // Receiver-plane depth: on the receiver's plane the stored depth is
+    // affine in the map's coordinates, so each tap compares with the
+    // plane's own depth there (no self-shadowing of wide kernels on
+    // surfaces oblique to the light). The gradient from two points of the
+    // plane, clamped at grazing angles.
+    let t1 = normalize(cross(nrm, select(vec3<f32>(1.0, 0.0, 0.0), vec3<f32>(0.0, 1.0, 0.0), abs(nrm.x) > 0.7)));
+    let t2 = cross(nrm, t1);
+    let step = 0.05 * z0 * tan_half;
+    let a1 = frame.shadow_vp * vec4<f32>(q + step * t1, 1.0);
+    let a2 = frame.shadow_vp * vec4<f32>(q + step * t2, 1.0);
+    let e1 = a1.xyz / a1.w - c.xyz / c.w;
+    let e2 = a2.xyz / a2.w - c.xyz / c.w;
+    // In uv (x as ndc, y flipped): g · duv1 = dz1 and g · duv2 = dz2.
+    let u1 = vec2<f32>(0.5 * e1.x, -0.5 * e1.y);
+    let u2 = vec2<f32>(0.5 * e2.x, -0.5 * e2.y);
+    let det = u1.x * u2.y - u1.y * u2.x;
+    var grad = vec2<f32>(0.0);
+    if (abs(det) > 1e-12) {
+        grad = vec2<f32>(e1.z * u2.y - e2.z * u1.y, u1.x * e2.z - u2.x * e1.z) / det;
+        let g = length(grad);
+        let g_max = 0.05 / texel * abs(ndc.z - 1.0) + 1e-6;
+        grad = grad * min(1.0, g_max / max(g, 1e-12));
+    }
+    if (frame.shadow_map.x < 1.5) {
+        let k = i32(frame.shadow_map.z);
+        let h = (k - 1) / 2;
+        var sum = 0.0;
+        for (var y = -h; y <= h; y = y + 1) {
+            for (var x = -h; x <= h; x = x + 1) {
+                let o = vec2<f32>(f32(x), f32(y)) * texel;
+                sum += textureSampleCompareLevel(shadow_depth, shadow_cmp, uv + o, min(ndc.z + dot(grad, o), 1.0));
+            }
+        }
+        return sum / f32(k * k);
+    }
+    // PCSS. The light's radius in map units at depth 1 (the map spans
+    // 2·z·tan_half at depth z).
+    let z_r = c.w;
+    let n = frame.shadow_map_light.x;
+    let lsu = frame.shadow_map_light.w / (2.0 * tan_half);
+    let search = clamp(lsu * (z_r - n) / (z_r * n), texel, 0.25);
+    // Each receiver turns the spiral by its own angle (a hash of its
+    // position): noise instead of the bands of one fixed pattern.
+    let h = fract(sin(dot(floor(p * 512.0), vec3<f32>(12.9898, 78.233, 37.719))) * 43758.5453);
+    let rot = mat2x2<f32>(vec2<f32>(cos(6.2831853 * h), sin(6.2831853 * h)), vec2<f32>(-sin(6.2831853 * h), cos(6.2831853 * h)));
+    let nb = u32(frame.shadow_map.w);
+    let last = vec2<i32>(i32(size) - 1);
+    var blockers = 0.0;
+    var z_sum = 0.0;
+    for (var k = 0u; k < nb; k = k + 1u) {
+        let o = search * (rot * vogel(k, nb));
+        let t = clamp(vec2<i32>((uv + o) * size), vec2<i32>(0), last);
+        let d = textureLoad(shadow_depth_raw, t, 0).r;
+        if (d < min(ndc.z + dot(grad, o), 1.0)) {
+            blockers += 1.0;
+            z_sum += shadow_linear(d);
+        }
+    }
+    if (blockers < 0.5) {
+        return 1.0;
+    }
+    let z_b = z_sum / blockers;
+    let radius = clamp(lsu * max(z_r - z_b, 0.0) / (z_r * z_b), texel, 0.25);
+    let nf = u32(frame.shadow_map.z);
+    var sum = 0.0;
+    for (var k = 0u; k < nf; k = k + 1u) {
+        let o = radius * (rot * vogel(k, nf));
+        sum += textureSampleCompareLevel(shadow_depth, shadow_cmp, uv + o, min(ndc.z + dot(grad, o), 1.0));
+    }
+    return sum / f32(nf);
+}
+
 // Linear HDR radiance leaving the surface at `p` (world) towards `v` (unit, world).
 fn shade(s: Shading, p: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
     let n = s.normal;
@@ -109,6 +231,7 @@ fn shade(s: Shading, p: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
     let roughness = clamp(s.roughness, 0.03, 1.0);
     let a = roughness * roughness;
     var color = s.light;
+    var visibility = 1.0;
     // Baked surfaces have their diffuse light (sky and key light, with
     // occlusion and shadows) in `s.light` already: only specular is added.
     let diffuse = select(s.diffuse, vec3<f32>(0.0), s.baked > 0.5);
@@ -132,13 +255,24 @@ fn shade(s: Shading, p: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
             let d = frame.light_dir[i].xyz - p;
             lc = lc / max(dot(d, d), 1e-8);
             l = normalize(d);
-            if (frame.shadow_min.w > 0.5) {
-                lc = lc * local_shadow(p, frame.light_dir[i].xyz, frame.light_color[i].w);
-            }
         }
         let nol = dot(n, l);
         if (nol <= 0.0) {
             continue;
+        }
+        if (point) {
+            var v = 1.0;
+            if (frame.shadow_min.w > 0.5) {
+                v = local_shadow(p, frame.light_dir[i].xyz, frame.light_color[i].w);
+            }
+            let first = f32(i) == frame.shadow_map_slot.x;
+            if (frame.shadow_map.x > 0.5 && first) {
+                v = v * map_shadow(p, n);
+            }
+            if (first) {
+                visibility = v;
+            }
+            lc = lc * v;
         }
         let h = normalize(v + l);
         let noh = clamp(dot(n, h), 0.0, 1.0);
@@ -149,6 +283,9 @@ fn shade(s: Shading, p: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
         // point lights stay dynamic.
         let kd = select(diffuse, s.diffuse, point);
         color += (kd / PI + spec) * lc * nol;
+    }
+    if (frame.shadow_map_slot.y > 0.5) {
+        return vec3<f32>(visibility);
     }
     return color;
 }
