@@ -47,11 +47,41 @@ use rayon::prelude::*;
 use crate::bvh::Bvh;
 pub use mobivis_data::local_cubemap::{LocalCubemap, Lookup, box_exit, sample_trilinear, shadow_lod};
 
+/// The light a lit bake ([`bake_local_cubemap_lit`]) shades the cube's
+/// colour with: the shading of [`render_room_cpu`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BakeLight {
+    /// The spherical light's centre.
+    pub light: Vec3,
+    /// Its radius.
+    pub radius: f32,
+    /// Irradiance at distance 1, at normal incidence.
+    pub intensity: f32,
+    /// Constant fill irradiance.
+    pub ambient: f32,
+}
+
 /// Bakes the local cubemap of the static `scene` seen from `position`, with
-/// `bbox` as its proxy, `size²` texels per face (module docs).
+/// `bbox` as its proxy, `size²` texels per face (module docs); the colour is
+/// the surfaces' base colour.
 pub fn bake_local_cubemap(scene: &Scene, position: Vec3, bbox: (Vec3, Vec3), size: u32) -> LocalCubemap {
+    bake_local_cubemap_lit(scene, position, bbox, size, None)
+}
+
+/// [`bake_local_cubemap`], with the colour the surfaces' radiance under
+/// `light` where given (Lambertian, its visibility traced against the
+/// static scene: one point of the light's disc per ray, stratified over the
+/// texel's 16 rays): what local-corrected reflections show.
+pub fn bake_local_cubemap_lit(
+    scene: &Scene,
+    position: Vec3,
+    bbox: (Vec3, Vec3),
+    size: u32,
+    light: Option<&BakeLight>,
+) -> LocalCubemap {
     let size = size.max(1);
     let tracer = SceneTracer::new(scene, &[]);
+    let occ = light.map(|_| occluders(scene, &[]));
     let (lo, hi) = bbox;
     const SS: u32 = 4;
     // Per face: (colour, alpha) texels.
@@ -73,8 +103,26 @@ pub fn bake_local_cubemap(scene: &Scene, position: Vec3, bbox: (Vec3, Vec3), siz
                         let t_max = box_exit(position, d, lo, hi).map_or(f32::INFINITY, |t| t * 1.001 + 1e-4);
                         if let Some(h) = tracer.hit(position, d, t_max) {
                             let c = h.base_color.unwrap_or(glam::Vec4::ONE);
+                            let e = match (light, &occ) {
+                                (Some(l), Some(occ)) => {
+                                    let p = position + h.t * d;
+                                    let to = l.light - p;
+                                    let nol = h.normal.dot(to.normalize());
+                                    let direct = if nol > 0.0 {
+                                        let q = disc_sample(l.light, l.radius, p, j, SS);
+                                        let o = p + h.normal * 1e-3 * to.length().max(1.0);
+                                        let (dq, len) = ((q - o).normalize(), (q - o).length());
+                                        let seen = !occ.occluded(o, dq, len - 1e-4);
+                                        l.intensity * nol / to.length_squared() * seen as u32 as f32
+                                    } else {
+                                        0.0
+                                    };
+                                    (direct + l.ambient) / std::f32::consts::PI
+                                }
+                                _ => 1.0,
+                            };
                             for k in 0..3 {
-                                colour[k] += c[k] * c.w;
+                                colour[k] += c[k] * c.w * e;
                             }
                             alpha += c.w;
                         }
@@ -150,23 +198,11 @@ pub fn area_light_visibility(occluders: &Bvh, p: Vec3, n: Vec3, light: Vec3, rad
     if dist <= radius {
         return 1.0;
     }
-    let w = to / dist;
-    let u = if w.x.abs() < 0.9 { Vec3::X } else { Vec3::Y }.cross(w).normalize();
-    let v = w.cross(u);
     let k = (rays.max(1) as f32).sqrt().ceil() as u32;
     let o = p + n * 1e-3 * dist.max(1.0);
     let mut seen = 0u32;
     for j in 0..k * k {
-        // Stratified in the unit square, mapped to the disc (Shirley's concentric map).
-        let (a, b) = (2.0 * ((j % k) as f32 + 0.5) / k as f32 - 1.0, 2.0 * ((j / k) as f32 + 0.5) / k as f32 - 1.0);
-        let (rr, phi) = if a.abs() > b.abs() {
-            (a, std::f32::consts::FRAC_PI_4 * (b / a))
-        } else if b != 0.0 {
-            (b, std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (a / b))
-        } else {
-            (0.0, 0.0)
-        };
-        let q = light + radius * rr * (phi.cos() * u + phi.sin() * v);
+        let q = disc_sample(light, radius, p, j, k);
         let d = q - o;
         let len = d.length();
         if !occluders.occluded(o, d / len, len - 1e-4) {
@@ -174,6 +210,24 @@ pub fn area_light_visibility(occluders: &Bvh, p: Vec3, n: Vec3, light: Vec3, rad
         }
     }
     seen as f32 / (k * k) as f32
+}
+
+/// Point `j` of `k × k` stratified points of the disc of a spherical light
+/// (centre `light`, `radius`) as seen from `p`: the strata of the unit
+/// square through Shirley's concentric map.
+fn disc_sample(light: Vec3, radius: f32, p: Vec3, j: u32, k: u32) -> Vec3 {
+    let w = (light - p).normalize_or_zero();
+    let u = if w.x.abs() < 0.9 { Vec3::X } else { Vec3::Y }.cross(w).normalize();
+    let v = w.cross(u);
+    let (a, b) = (2.0 * ((j % k) as f32 + 0.5) / k as f32 - 1.0, 2.0 * ((j / k) as f32 + 0.5) / k as f32 - 1.0);
+    let (rr, phi) = if a.abs() > b.abs() {
+        (a, std::f32::consts::FRAC_PI_4 * (b / a))
+    } else if b != 0.0 {
+        (b, std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (a / b))
+    } else {
+        (0.0, 0.0)
+    };
+    light + radius * rr * (phi.cos() * u + phi.sin() * v)
 }
 
 /// A BVH of every triangle of `scene` and of `extra` meshes.
@@ -342,6 +396,45 @@ mod tests {
     fn texel(d: Vec3, size: u32) -> (Face, u32, u32) {
         let (f, s, t) = direction_face(d);
         (f, ((s * size as f32) as u32).min(size - 1), ((t * size as f32) as u32).min(size - 1))
+    }
+
+    /// Local-corrected reflections off the floor against reflected rays
+    /// traced through the room: where the traced ray meets a wall (on the
+    /// box) the lookup sees the same opacity and colour, and where it leaves
+    /// through a window the lookup sees the opening.
+    #[test]
+    fn corrected_reflections_see_what_a_traced_reflection_sees() {
+        let room = shadow_room(true, false);
+        let cube = bake_local_cubemap(&room.statics, room.capture, room.bbox, 128);
+        let tracer = SceneTracer::new(&room.statics, &[]);
+        let (lo, hi) = room.bbox;
+        let mut rng = crate::capture::Rng::new(11);
+        let (mut alpha_ok, mut colour_ok, mut walls, mut windows, n) = (0, 0, 0, 0, 6000);
+        for _ in 0..n {
+            // Eyes towards +Z, floor points towards the windowed −Z wall.
+            let p = Vec3::new(rng.uniform(lo.x + 0.1, hi.x - 0.1), 0.0, rng.uniform(lo.z + 0.1, 0.0));
+            let eye = Vec3::new(rng.uniform(-3.0, 3.0), rng.uniform(0.5, 2.8), rng.uniform(0.0, 3.9));
+            let d = (p - eye).normalize();
+            let r = Vec3::new(d.x, -d.y, d.z);
+            let t_box = box_exit(p, r, lo, hi).unwrap();
+            let traced = tracer.hit(p + r * 1e-4, r, t_box * 1.001 + 1e-3);
+            let (want_c, want_a) = match traced {
+                Some(h) => (h.base_color.unwrap().y, 1.0),
+                None => (0.0, 0.0),
+            };
+            if want_a > 0.5 {
+                walls += 1
+            } else {
+                windows += 1
+            }
+            let (c, a) = cube.reflection(p, r, 0.0).unwrap();
+            alpha_ok += ((a - want_a).abs() < 0.5) as u32;
+            colour_ok += ((c[1] - want_c).abs() < 0.05) as u32;
+        }
+        let (fa, fc) = (alpha_ok as f32 / n as f32, colour_ok as f32 / n as f32);
+        eprintln!("{walls} reflections of walls, {windows} of windows: opacity agrees {fa:.3}, colour {fc:.3}");
+        assert!(walls > 1000 && windows > 250, "the sample must see walls and windows");
+        assert!(fa > 0.98 && fc > 0.95, "opacity agrees for {fa}, colour for {fc}");
     }
 
     /// The corrected vector names the texel that a ray traced from the

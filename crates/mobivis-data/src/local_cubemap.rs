@@ -88,6 +88,25 @@ impl LocalCubemap {
         Some(Lookup { direction, t_hit, lod })
     }
 
+    /// The local-corrected reflection (Lopez Mendez 2014) of the static
+    /// environment seen from `p` along unit `r`: the ray `p + t·r` leaves
+    /// the box at `H`, and the fetch along `H − c` at level `lod` (trilinear)
+    /// gives the colour (premultiplied by opacity: what the bake saw at `H`)
+    /// and the opacity (0 where the reflection looks out through an opening,
+    /// which the far environment then fills). `None` outside the box.
+    pub fn reflection(&self, p: Vec3, r: Vec3, lod: f32) -> Option<([f32; 3], f32)> {
+        let t = box_exit(p, r, self.bbox_min, self.bbox_max)?;
+        let d = p + t * r - self.position;
+        Some((sample_trilinear(&self.colour, d, lod), sample_trilinear(&self.alpha, d, lod)[0]))
+    }
+
+    /// The level of a reflection off a surface of `roughness` (GGX `α =
+    /// roughness²`'s lobe widens with it): `roughness × (mips − 1)`, the
+    /// rule the environment's prefiltered chain uses.
+    pub fn reflection_lod(&self, roughness: f32) -> f32 {
+        roughness.clamp(0.0, 1.0) * self.colour.mip_count().saturating_sub(1) as f32
+    }
+
     /// Visibility of the light from `p` (1 lit, 0 in shadow): one `1 − α`
     /// fetch along the corrected vector at the mip rule's level,
     /// trilinear; 1 outside the box.

@@ -4,33 +4,25 @@
 //! which must match the CPU lookup at the surface point the pixel shows,
 //! forward and deferred alike.
 
+#[path = "support/room.rs"]
+mod support;
+
 use glam::Vec3;
-use mobivis_bake::local_cubemap::{RoomView, SceneTracer, bake_local_cubemap};
+use mobivis_bake::local_cubemap::{SceneTracer, bake_local_cubemap};
 use mobivis_data::gbuffer::{GBufferLayout, NormalEncoding};
 use mobivis_gpu::test_gpu;
-use mobivis_render::scene::{PointLight, SceneFrame, SceneRenderer, SceneView, ShadingPath, ToneMap};
+use mobivis_render::scene::{PointLight, SceneFrame, SceneRenderer, ShadingPath, ToneMap};
+use support::{room_camera, srgb_to_linear};
 
 const W: u32 = 160;
 const H: u32 = 100;
-
-fn srgb_to_linear(c: u8) -> f32 {
-    let v = c as f32 / 255.0;
-    if v <= 0.04045 { v / 12.92 } else { ((v + 0.055) / 1.055).powf(2.4) }
-}
 
 #[test]
 fn gpu_lookup_matches_the_cpu_twin() {
     let Some(gpu) = test_gpu() else { return };
     let room = mobivis_data::synthetic::shadow_room(true, false);
     let cube = bake_local_cubemap(&room.statics, room.capture, room.bbox, 64);
-    let view = SceneView {
-        eye: Vec3::new(0.4, 1.8, 3.4),
-        target: Vec3::new(0.0, 0.6, -1.2),
-        up: Vec3::Y,
-        fov_y_deg: 60.0,
-        near: 0.05,
-        far: 100.0,
-    };
+    let (view, camera) = room_camera(&room);
     // Dim enough that nothing clips: the ratio of the two renders is then
     // the visibility.
     let points = [PointLight {
@@ -44,15 +36,6 @@ fn gpu_lookup_matches_the_cpu_twin() {
     shadowed.set_local_cubemap(&gpu, &cube).unwrap();
     // The CPU twin at the surface point behind each pixel centre.
     let tracer = SceneTracer::new(&room.statics, &[]);
-    let camera = RoomView {
-        eye: view.eye,
-        target: view.target,
-        fov_y_deg: view.fov_y_deg,
-        light: room.light,
-        light_radius: room.light_radius,
-        intensity: 0.0,
-        ambient: 0.0,
-    };
     let want: Vec<Option<f32>> = camera
         .pixel_rays(W, H)
         .into_iter()
@@ -88,6 +71,59 @@ fn gpu_lookup_matches_the_cpu_twin() {
             errs.len()
         );
         assert!(lit > 200 && dark > 200, "{path}: the view must show light and shadow ({lit} lit, {dark} dark)");
+        assert!(mean < 0.01 && p95 < 0.05, "{path}: |GPU − CPU| mean {mean}, p95 {p95}");
+    }
+}
+
+/// Local-corrected reflections on a mirror floor (white metal, roughness
+/// 0) against the CPU twin's lookup at the surface point of each floor
+/// pixel, forward and deferred: no light and no environment, so the floor's
+/// colour is the reflection alone.
+#[test]
+fn gpu_reflections_match_the_cpu_twin() {
+    let Some(gpu) = test_gpu() else { return };
+    let room = mobivis_data::synthetic::shadow_room(true, false);
+    let mut scene = room.statics.clone();
+    let floor = &mut scene.materials[1];
+    floor.base_color = glam::Vec4::ONE;
+    floor.metallic = 1.0;
+    floor.roughness = 0.0;
+    let cube = bake_local_cubemap(&room.statics, room.capture, room.bbox, 64);
+    let (view, camera) = room_camera(&room);
+    let frame = SceneFrame { view, lights: &[], points: &[], tonemap: ToneMap::None, exposure: 1.0 };
+    let mut r = SceneRenderer::new(&gpu, &scene, None).unwrap();
+    r.set_local_cubemap(&gpu, &cube).unwrap();
+    r.set_local_reflections(true);
+    let tracer = SceneTracer::new(&room.statics, &[]);
+    // The shader clamps roughness to 0.03.
+    let lod = cube.reflection_lod(0.03);
+    let want: Vec<Option<f32>> = camera
+        .pixel_rays(W, H)
+        .into_iter()
+        .map(|d| {
+            let h = tracer.hit(view.eye, d, f32::INFINITY).filter(|h| h.normal.y > 0.99)?;
+            let p = view.eye + h.t * d;
+            let r = d - 2.0 * d.dot(h.normal) * h.normal;
+            Some(cube.reflection(p, r, lod)?.0[1])
+        })
+        .collect();
+    for path in [
+        ShadingPath::Forward,
+        ShadingPath::Deferred { layout: GBufferLayout::Metallic128, normals: NormalEncoding::Oct },
+    ] {
+        let pipes = r.pipelines(&gpu, path).unwrap();
+        let got = r.render(&gpu, &pipes, &frame, W, H).unwrap();
+        let mut errs: Vec<f32> =
+            want.iter().enumerate().filter_map(|(i, w)| Some((srgb_to_linear(got[4 * i + 1]) - (*w)?).abs())).collect();
+        errs.sort_by(f32::total_cmp);
+        let mean = errs.iter().sum::<f32>() / errs.len() as f32;
+        let p95 = errs[errs.len() * 95 / 100];
+        let bright = want.iter().flatten().filter(|&&v| v > 0.3).count();
+        println!(
+            "{path}: {} floor pixels ({bright} reflect a wall): |GPU − CPU| mean {mean:.4}, p95 {p95:.4}",
+            errs.len()
+        );
+        assert!(errs.len() > 3000 && bright > 1000, "{path}: the view must show the floor reflecting the walls");
         assert!(mean < 0.01 && p95 < 0.05, "{path}: |GPU − CPU| mean {mean}, p95 {p95}");
     }
 }

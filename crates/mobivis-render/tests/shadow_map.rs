@@ -3,21 +3,20 @@
 //! ball, rendered with the renderer's visibility output, compared pixel by
 //! pixel with the fraction of the light each pixel's surface point sees.
 
+#[path = "support/room.rs"]
+mod support;
+
 use glam::Vec3;
-use mobivis_bake::local_cubemap::{RoomView, SceneTracer, area_light_visibility, bake_local_cubemap, occluders};
+use mobivis_bake::local_cubemap::{SceneTracer, area_light_visibility, bake_local_cubemap, occluders};
 use mobivis_data::gbuffer::{GBufferLayout, NormalEncoding};
 use mobivis_gpu::test_gpu;
 use mobivis_render::scene::{
-    PointLight, SceneFrame, SceneRenderer, SceneView, ShadingPath, ShadowFilter, ShadowMapSettings, ToneMap,
+    PointLight, SceneFrame, SceneRenderer, ShadingPath, ShadowFilter, ShadowMapSettings, ToneMap,
 };
+use support::{room_camera, srgb_to_linear};
 
 const W: u32 = 160;
 const H: u32 = 100;
-
-fn srgb_to_linear(c: u8) -> f32 {
-    let v = c as f32 / 255.0;
-    if v <= 0.04045 { v / 12.92 } else { ((v + 0.055) / 1.055).powf(2.4) }
-}
 
 /// Mean |GPU − reference| over the pixels with a reference, and the
 /// fraction of them off by more than a half.
@@ -40,23 +39,7 @@ fn shadow_maps_match_ray_traced_visibility() {
     let mut scene = room.statics.clone();
     let ball = scene.meshes.len();
     scene.meshes.extend(room.dynamics.iter().cloned());
-    let view = SceneView {
-        eye: Vec3::new(0.4, 1.8, 3.4),
-        target: Vec3::new(0.0, 0.6, -1.2),
-        up: Vec3::Y,
-        fov_y_deg: 60.0,
-        near: 0.05,
-        far: 100.0,
-    };
-    let camera = RoomView {
-        eye: view.eye,
-        target: view.target,
-        fov_y_deg: view.fov_y_deg,
-        light: room.light,
-        light_radius: room.light_radius,
-        intensity: 0.0,
-        ambient: 0.0,
-    };
+    let (view, camera) = room_camera(&room);
     // The references at the surface point behind each pixel centre that
     // faces the light: a point light's visibility (one ray) and the
     // spherical light's (256 rays).
@@ -130,7 +113,7 @@ fn a_light_inside_its_casters_is_refused() {
     let all: Vec<usize> = (0..room.statics.meshes.len()).collect();
     r.set_shadow_map(&gpu, Some(&ShadowMapSettings { size: 256, filter: ShadowFilter::PCF5, casters: all })).unwrap();
     let points = [PointLight { position: room.capture, intensity: Vec3::ONE, radius: 0.1 }];
-    let view = SceneView::orbit(&room.statics.bounds(), 30.0, 20.0, 1.0);
+    let view = mobivis_render::scene::SceneView::orbit(&room.statics.bounds(), 30.0, 20.0, 1.0);
     let frame = SceneFrame { view, lights: &[], points: &points, tonemap: ToneMap::None, exposure: 1.0 };
     let pipes = r.pipelines(&gpu, ShadingPath::Forward).unwrap();
     let e = r.render(&gpu, &pipes, &frame, 32, 32).unwrap_err().to_string();

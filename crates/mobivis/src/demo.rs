@@ -243,6 +243,16 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
         );
     }
     println!(
+        "{:<16} {:<10} {:>9} {:>9} {:>9.1} {:>10}  {} (hybrid on a polished floor, local-corrected reflections from the same cubemap)",
+        "room (shadows)",
+        "reflect",
+        "320x200",
+        "–",
+        room.reflections.1,
+        "–",
+        room.reflections.0.display()
+    );
+    println!(
         "{:<16} {:<10} {:>9} {:>9} {:>9} {:>10}  {} (a second interior for render room / bench shadows)",
         "gallery",
         "glTF",
@@ -252,6 +262,6 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
         "–",
         room.gallery.display()
     );
-    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 12 + algos.len(), out.display());
+    println!("\nwrote {} images to {}", sets.len() * RenderMode::ALL.len() + 13 + algos.len(), out.display());
     Ok(())
 }

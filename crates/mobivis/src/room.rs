@@ -9,7 +9,7 @@ use anyhow::Result;
 use clap::Args;
 use glam::Vec3;
 use mobivis_bake::local_cubemap::{
-    CpuShadows, LocalCubemap, RoomView, SceneTracer, bake_local_cubemap, occluders, render_room_cpu,
+    BakeLight, CpuShadows, LocalCubemap, RoomView, SceneTracer, bake_local_cubemap_lit, occluders, render_room_cpu,
 };
 use mobivis_data::Scene;
 use serde_json::json;
@@ -70,6 +70,31 @@ impl RoomScene {
             bounds.center(),
             bounds.size().length() * 0.5
         )))
+    }
+
+    /// The local cubemap of the static scene at `at` in `bbox`, its colour
+    /// the radiance under the room's light and fill (for reflections).
+    fn bake(&self, at: Vec3, bbox: (Vec3, Vec3), size: u32) -> LocalCubemap {
+        let v = room_view(self);
+        let light = BakeLight { light: v.light, radius: v.light_radius, intensity: v.intensity, ambient: v.ambient };
+        bake_local_cubemap_lit(&self.statics, at, bbox, size, Some(&light))
+    }
+
+    /// Sets the roughness of every material named `…floor…` (exit 2 where
+    /// there is none).
+    fn polish_floor(&mut self, roughness: f32) -> Result<()> {
+        if !(0.0..=1.0).contains(&roughness) {
+            return Err(bad(format!("--floor-roughness {roughness}: expected 0 to 1")));
+        }
+        let mut found = false;
+        for m in self.statics.materials.iter_mut().filter(|m| m.name.to_ascii_lowercase().contains("floor")) {
+            m.roughness = roughness;
+            found = true;
+        }
+        if !found {
+            return Err(bad(format!("{}: --floor-roughness: no material named …floor…", self.name)));
+        }
+        Ok(())
     }
 
     /// Every mesh, the static ones first, and the indices of the moving ones.
@@ -162,7 +187,7 @@ pub(crate) fn run_bake(a: &BakeCubemapArgs) -> Result<()> {
         return Err(bad(format!("--at {at}: the capture point must be inside the box {} … {}", bbox.0, bbox.1)));
     }
     let t = Instant::now();
-    let cube = bake_local_cubemap(&room.statics, at, bbox, a.size);
+    let cube = room.bake(at, bbox, a.size);
     let seconds = t.elapsed().as_secs_f64();
     let manifest = crate::outdir::write_folder(&a.output, "manifest.json", "a local cubemap", |tmp| {
         let bytes = mobivis_io::write_ktx2_cubemap_rgba(&tmp.join("cubemap.ktx2"), &cube.colour, &cube.alpha)?;
@@ -176,10 +201,15 @@ pub(crate) fn run_bake(a: &BakeCubemapArgs) -> Result<()> {
             "file": "cubemap.ktx2",
             "format": "R16G16B16A16_SFLOAT",
             "bytes": bytes,
-            "channels": "rgb: colour of the first static surface (black through openings); a: opacity, 1 wall, 0 opening",
+            "channels": "rgb: radiance of the first static surface under the light and the fill, premultiplied by opacity (black through openings), for local-corrected reflections; a: opacity, 1 wall, 0 opening",
             "mip_filter": "tent [1,3,3,1]/8 per axis, clamped at face edges",
             "lod_rule": "log2(t_hit * R / |L - p| / (theta_texel * |H - c|)), theta_texel = 2/size * m^2",
-            "light": {"position": room.light.to_array(), "radius": room.light_radius},
+            "light": {
+                "position": room.light.to_array(),
+                "radius": room.light_radius,
+                "intensity": room_view(&room).intensity,
+                "ambient": room_view(&room).ambient,
+            },
             "seconds": seconds,
         });
         mobivis_io::atomic_write(&tmp.join("manifest.json"), serde_json::to_string_pretty(&m)?.as_bytes())?;
@@ -287,7 +317,7 @@ impl ShadowArgs {
     fn cube(&self, room: &RoomScene) -> Result<LocalCubemap> {
         match &self.cubemap {
             Some(dir) => read_cubemap(dir),
-            None => Ok(bake_local_cubemap(&room.statics, room.capture, room.bbox, 256)),
+            None => Ok(room.bake(room.capture, room.bbox, 256)),
         }
     }
 }
@@ -310,6 +340,14 @@ pub(crate) struct RenderRoomArgs {
     /// Leave out what moves (the built-in room's ball): only the static scene, whose shadows the cubemap holds.
     #[arg(long)]
     pub(crate) static_only: bool,
+    /// Local-corrected reflections of the static scene from the same cubemap (cubemap and hybrid): every surface's
+    /// specular light looks up the cube along its box-corrected reflected ray.
+    #[arg(long)]
+    pub(crate) reflections: bool,
+    /// The roughness of the materials named …floor… (the built-in scenes' floors are 0.9; 0.1–0.3 to see the
+    /// reflections).
+    #[arg(long, value_name = "R")]
+    pub(crate) floor_roughness: Option<f32>,
     #[command(flatten)]
     pub(crate) shadow: ShadowArgs,
     /// Image size WxH.
@@ -324,29 +362,41 @@ pub(crate) struct RenderRoomArgs {
 pub(crate) struct RoomDemo {
     /// One image per technique (GPU ones, then the ray-traced reference) and its render's milliseconds.
     pub(crate) files: Vec<(Technique, PathBuf, f64)>,
+    /// The hybrid on a polished floor with local-corrected reflections, and its milliseconds.
+    pub(crate) reflections: (PathBuf, f64),
     /// The second interior as a glTF file, for `render room` and `bench shadows`.
     pub(crate) gallery: PathBuf,
 }
 
 /// The room showcase of `mobivis demo`: the built-in room with its ball,
 /// 320 × 200, shadowed by each GPU technique (local cubemap 128², shadow
-/// maps 1024²) and ray traced on the CPU (64 rays per pixel), and the
-/// gallery written as `gallery.glb`.
+/// maps 1024²) and ray traced on the CPU (64 rays per pixel), the hybrid
+/// on a polished floor with local-corrected reflections, and the gallery
+/// written as `gallery.glb`.
 pub(crate) fn demo(gpu: &mobivis_gpu::Gpu, out: &std::path::Path) -> Result<RoomDemo> {
     let room = load(&None)?;
     let view = room_view(&room);
-    let cube = bake_local_cubemap(&room.statics, room.capture, room.bbox, 128);
+    let cube = room.bake(room.capture, room.bbox, 128);
     let (w, h) = (320, 200);
     let mut files = Vec::new();
     for t in Technique::GPU {
         let start = Instant::now();
-        let mut r = RoomGpu::new(gpu, &room, t, Some(&cube), 1024)?;
+        let mut r = RoomGpu::new(gpu, &room, t, Some(&cube), 1024, false)?;
         let px = r.render(gpu, &view, w, h, false)?;
         let ms = start.elapsed().as_secs_f64() * 1e3;
         let f = out.join(format!("room-{}.png", t.name()));
         mobivis_io::write_png(&f, w, h, &px)?;
         files.push((t, f, ms));
     }
+    // The hybrid again, on a polished floor with local-corrected reflections.
+    let start = Instant::now();
+    let mut polished = room.clone();
+    polished.polish_floor(0.15)?;
+    let mut r = RoomGpu::new(gpu, &polished, Technique::Hybrid, Some(&cube), 1024, true)?;
+    let px = r.render(gpu, &view, w, h, false)?;
+    let reflections = out.join("room-reflections.png");
+    mobivis_io::write_png(&reflections, w, h, &px)?;
+    let reflections = (reflections, start.elapsed().as_secs_f64() * 1e3);
     let tracer = SceneTracer::new(&room.statics, &room.dynamics);
     let occ = occluders(&room.statics, &room.dynamics);
     let start = Instant::now();
@@ -357,7 +407,7 @@ pub(crate) fn demo(gpu: &mobivis_gpu::Gpu, out: &std::path::Path) -> Result<Room
     let g = RoomScene::from_synthetic(mobivis_data::synthetic::shadow_gallery(), BUILTIN_GALLERY);
     let gallery = out.join("gallery.glb");
     mobivis_io::write_glb(&gallery, &g.all_meshes().0)?;
-    Ok(RoomDemo { files, gallery })
+    Ok(RoomDemo { files, reflections, gallery })
 }
 
 /// The camera of `render room`: from near the +Z wall towards the −Z one,
@@ -405,7 +455,17 @@ pub(crate) fn run_render(a: &RenderRoomArgs) -> Result<()> {
     if a.cpu && technique != Technique::Cubemap {
         return Err(bad(format!("--cpu: only the cubemap has a CPU twin (--shadows {})", a.shadows)));
     }
+    if a.reflections && (a.cpu || !technique.uses_cubemap()) {
+        return Err(bad(format!(
+            "--reflections: on the GPU with the cubemap's shadows (cubemap or hybrid), not --shadows {}{}",
+            a.shadows,
+            if a.cpu { " --cpu" } else { "" }
+        )));
+    }
     let mut room = a.shadow.scene(&a.scene)?;
+    if let Some(r) = a.floor_roughness {
+        room.polish_floor(r)?;
+    }
     if a.static_only {
         room.dynamics.clear();
     }
@@ -427,7 +487,7 @@ pub(crate) fn run_render(a: &RenderRoomArgs) -> Result<()> {
         t => {
             let cube = if t.uses_cubemap() { Some(a.shadow.cube(&room)?) } else { None };
             let gpu = mobivis_gpu::Gpu::from_env()?;
-            let mut r = RoomGpu::new(&gpu, &room, t, cube.as_ref(), a.shadow.shadow_map_size)?;
+            let mut r = RoomGpu::new(&gpu, &room, t, cube.as_ref(), a.shadow.shadow_map_size, a.reflections)?;
             (r.render(&gpu, &view, w, h, false)?, "GPU, deferred metallic128")
         }
     };
@@ -454,14 +514,15 @@ struct RoomGpu {
 }
 
 impl RoomGpu {
-    /// `cube` is needed by the cubemap and the hybrid; `map_size` is the
-    /// shadow map's side.
+    /// `cube` is needed by the cubemap and the hybrid, and by their
+    /// local-corrected `reflections`; `map_size` is the shadow map's side.
     fn new(
         gpu: &mobivis_gpu::Gpu,
         room: &RoomScene,
         technique: Technique,
         cube: Option<&LocalCubemap>,
         map_size: u32,
+        reflections: bool,
     ) -> Result<RoomGpu> {
         use mobivis_render::scene::{SceneRenderer, ShadingPath, ShadowFilter, ShadowMapSettings};
         let (scene, moving) = room.all_meshes();
@@ -480,6 +541,7 @@ impl RoomGpu {
             Technique::Hybrid => (ShadowFilter::PCSS, moving),
             _ => (ShadowFilter::PCF5, Vec::new()),
         };
+        renderer.set_local_reflections(reflections && technique.uses_cubemap());
         if !casters.is_empty() {
             renderer.set_shadow_map(gpu, Some(&ShadowMapSettings { size: map_size, filter, casters }))?;
         }
@@ -681,7 +743,7 @@ pub(crate) fn run_bench(a: &BenchShadowsArgs) -> Result<()> {
             Some(t) => (t.name(), t),
         };
         let build = |r: &RoomScene| -> Result<RoomGpu> {
-            let mut g = RoomGpu::new(&gpu, r, make, Some(&cube), a.shadow.shadow_map_size)?;
+            let mut g = RoomGpu::new(&gpu, r, make, Some(&cube), a.shadow.shadow_map_size, false)?;
             if t.is_none() {
                 g.renderer.set_shadow_map(&gpu, None)?;
             }

@@ -335,6 +335,15 @@ fn demo_renders_every_mode_of_both_datasets() {
     };
     let (hybrid, cubemap) = (floor_rmse("hybrid"), floor_rmse("cubemap"));
     assert!(hybrid < cubemap, "floor RMSE against the ray-traced room: hybrid {hybrid:.1}, cubemap {cubemap:.1}");
+    // Local-corrected reflections: the polished floor shows the lit walls
+    // and windows, so it differs from the matte hybrid's (same shadows).
+    let shiny = read_png(&dir.join("room-reflections.png"));
+    assert!(table.contains("room-reflections.png"), "the table lists room-reflections.png");
+    let changed = (120..200)
+        .flat_map(|y| (0..320).map(move |x| (x, y)))
+        .filter(|&(x, y)| shiny.get_pixel(x, y)[1].abs_diff(imgs["hybrid"].get_pixel(x, y)[1]) > 8)
+        .count();
+    assert!(changed > 320 * 80 / 10, "reflections change only {changed} floor pixels");
     let glb = std::fs::read(dir.join("gallery.glb")).expect("the demo writes gallery.glb");
     assert!(glb.starts_with(b"glTF") && table.contains("gallery.glb"), "gallery.glb is a listed GLB");
 }

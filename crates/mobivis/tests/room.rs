@@ -94,6 +94,8 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         vec!["render", "room", "--shadows", "pcf", "--shadow-map-size", "3", "-o", png.to_str().unwrap()],
         vec!["render", "room", "--shadows", "pcss", "--cpu", "-o", png.to_str().unwrap()],
         vec!["render", "room", "--shadows", "pcf", "--light", "0,1.5,0", "-o", png.to_str().unwrap()],
+        vec!["render", "room", "--shadows", "pcf", "--reflections", "-o", png.to_str().unwrap()],
+        vec!["render", "room", "--floor-roughness", "2", "-o", png.to_str().unwrap()],
         vec!["bench", "shadows", "missing.glb", "--json", png.to_str().unwrap()],
         vec!["bench", "shadows", "--frames", "0", "--json", png.to_str().unwrap()],
         vec!["render", "room", "--light-radius=-1", "-o", png.to_str().unwrap()],

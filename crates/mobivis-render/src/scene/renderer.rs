@@ -279,6 +279,7 @@ pub struct SceneRenderer {
     no_shadow_map: wgpu::TextureView,
     compare_sampler: wgpu::Sampler,
     visibility_output: bool,
+    local_reflections: bool,
     irradiance: Sh9,
     ggx_mips: u32,
     has_env: bool,
@@ -819,6 +820,7 @@ impl SceneRenderer {
             no_shadow_map,
             compare_sampler,
             visibility_output: false,
+            local_reflections: false,
             irradiance,
             ggx_mips,
             has_env: env.is_some(),
@@ -879,6 +881,17 @@ impl SceneRenderer {
     /// exposure 1 the pixel decodes to the visibility): to measure shadows.
     pub fn set_visibility_output(&mut self, on: bool) {
         self.visibility_output = on;
+    }
+
+    /// Local-corrected reflections (Lopez Mendez 2014) from the local
+    /// cubemap ([`Self::set_local_cubemap`], whose colour should then be
+    /// radiance: `mobivis_bake::local_cubemap::bake_local_cubemap_lit`): the
+    /// specular light of every surface looks up the cube along its
+    /// reflected ray corrected with the box, at `roughness × (mips − 1)`,
+    /// and sees the environment only through the cube's openings (alpha).
+    /// Off by default; without a local cubemap it does nothing.
+    pub fn set_local_reflections(&mut self, on: bool) {
+        self.local_reflections = on;
     }
 
     /// Rebuilds the frame group over the current shadow textures.
@@ -1187,7 +1200,7 @@ impl SceneRenderer {
             _ => u.extend([0.0; 24]),
         }
         let first_point = if points.is_empty() || lights.len() >= 4 { -1.0 } else { lights.len() as f32 };
-        u.extend([first_point, self.visibility_output as u32 as f32, 0.0, 0.0]);
+        u.extend([first_point, self.visibility_output as u32 as f32, self.local_reflections as u32 as f32, 0.0]);
         gpu.queue.write_buffer(&self.frame_buffer, 0, bytemuck::cast_slice(&u));
     }
 

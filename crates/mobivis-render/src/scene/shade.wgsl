@@ -35,7 +35,8 @@ struct Frame {
     // clip; x = filter (0 none, 1 PCF, 2 PCSS), y = size, z = PCF kernel
     // side or PCSS filter taps, w = PCSS blocker taps; x = near, y = far,
     // z = tan(fov / 2), w = the light's radius; x = the first point
-    // light's slot (−1: none), y = 1: output that light's visibility.
+    // light's slot (−1: none), y = 1: output that light's visibility,
+    // z = 1: local-corrected reflections from the local cubemap.
     shadow_vp: mat4x4<f32>,
     shadow_map: vec4<f32>,
     shadow_map_light: vec4<f32>,
@@ -86,6 +87,16 @@ fn f_schlick(f0: vec3<f32>, voh: f32) -> vec3<f32> {
     return f0 + (vec3<f32>(1.0) - f0) * f;
 }
 
+// Where the ray from `p` along unit `l` leaves the local cubemap's box
+// (mobivis_data::local_cubemap::box_exit); −1 where it never does.
+fn local_box_exit(p: vec3<f32>, l: vec3<f32>) -> f32 {
+    let far = select(frame.shadow_min.xyz, frame.shadow_max.xyz, l > vec3<f32>(0.0));
+    let flat_axis = abs(l) <= vec3<f32>(1e-12);
+    let t3 = select((far - p) / select(l, vec3<f32>(1.0), flat_axis), vec3<f32>(3e38), flat_axis);
+    let t = min(t3.x, min(t3.y, t3.z));
+    return select(t, -1.0, t < 0.0 || t > 1e38);
+}
+
 // Visibility of a spherical light at `light` of `radius` from `p` through
 // the static local cubemap (mobivis_data::local_cubemap, its CPU twin): the
 // ray towards the light leaves the box at H; one fetch of 1 − alpha along
@@ -98,11 +109,8 @@ fn local_shadow(p: vec3<f32>, light: vec3<f32>, radius: f32) -> f32 {
         return 1.0;
     }
     let l = to / dist;
-    let far = select(frame.shadow_min.xyz, frame.shadow_max.xyz, l > vec3<f32>(0.0));
-    let flat_axis = abs(l) <= vec3<f32>(1e-12);
-    let t3 = select((far - p) / select(l, vec3<f32>(1.0), flat_axis), vec3<f32>(3e38), flat_axis);
-    let t_hit = min(t3.x, min(t3.y, t3.z));
-    if (t_hit < 0.0 || t_hit > 1e38) {
+    let t_hit = local_box_exit(p, l);
+    if (t_hit < 0.0) {
         return 1.0;
     }
     let dir = p + t_hit * l - frame.shadow_capture.xyz;
@@ -235,12 +243,28 @@ fn shade(s: Shading, p: vec3<f32>, v: vec3<f32>) -> vec3<f32> {
     // Baked surfaces have their diffuse light (sky and key light, with
     // occlusion and shadows) in `s.light` already: only specular is added.
     let diffuse = select(s.diffuse, vec3<f32>(0.0), s.baked > 0.5);
-    if (frame.params.z > 0.5) {
-        let e = sh_irradiance(n);
-        color += diffuse * e / PI * s.occlusion;
+    // Local-corrected reflections (Lopez Mendez 2014): the static
+    // environment from the local cubemap along the box-corrected reflected
+    // ray, the far environment through its openings.
+    let reflections = frame.shadow_min.w > 0.5 && frame.shadow_map_slot.z > 0.5;
+    if (frame.params.z > 0.5 || reflections) {
         let r = reflect(-v, n);
-        let lod = roughness * (frame.params.x - 1.0);
-        let pre = textureSampleLevel(env_ggx, env_sampler, r, lod).rgb;
+        var pre = vec3<f32>(0.0);
+        if (frame.params.z > 0.5) {
+            let e = sh_irradiance(n);
+            color += diffuse * e / PI * s.occlusion;
+            let lod = roughness * (frame.params.x - 1.0);
+            pre = textureSampleLevel(env_ggx, env_sampler, r, lod).rgb;
+        }
+        if (reflections) {
+            let t = local_box_exit(p, r);
+            if (t >= 0.0) {
+                let dir = p + t * r - frame.shadow_capture.xyz;
+                let lod = roughness * (frame.shadow_capture.w - 1.0);
+                let local = textureSampleLevel(shadow_cube, env_sampler, dir, lod);
+                pre = local.rgb + (1.0 - local.a) * pre;
+            }
+        }
         let dfg = textureSampleLevel(env_dfg, env_sampler, vec2<f32>(nov, roughness), 0.0).rg;
         color += pre * (s.f0 * dfg.x + vec3<f32>(dfg.y)) * s.occlusion;
     }
