@@ -504,6 +504,9 @@ pub(crate) fn run_render(a: &RenderRoomArgs) -> Result<()> {
     Ok(())
 }
 
+/// GPU milliseconds of each frame by pass label.
+type PassTimes = std::collections::BTreeMap<String, Vec<f64>>;
+
 /// A room on the GPU with one technique's shadows: every mesh (static and
 /// moving) through the deferred metallic128 path, the spherical light as a
 /// point light of its radius, the fill light as a constant environment
@@ -578,32 +581,22 @@ impl RoomGpu {
         Ok(self.renderer.render(gpu, &self.pipes, &frame, w, h)?)
     }
 
-    /// The wall milliseconds of `frames` frames into `target` after
-    /// `warmup`, each from submit to the GPU being idle (the shadow map's
-    /// pass, when there is one, included).
-    fn time(
+    /// One frame into `target`: the wall milliseconds from submit to the
+    /// GPU being idle (the shadow map's pass, when there is one, included)
+    /// and the GPU time of each pass.
+    fn time_frame(
         &mut self,
         gpu: &mobivis_gpu::Gpu,
         view: &RoomView,
         target: &mobivis_gpu::OffscreenTarget,
-        warmup: u32,
-        frames: u32,
-    ) -> Result<Vec<f64>> {
+    ) -> Result<(f64, Vec<mobivis_gpu::PassTime>)> {
         use mobivis_render::scene::{SceneFrame, ToneMap};
         self.renderer.set_visibility_output(false);
         let (points, sv) = Self::frame_parts(view);
         let frame = SceneFrame { view: sv, lights: &[], points: &points, tonemap: ToneMap::None, exposure: 1.0 };
-        let mut ms = Vec::new();
-        for i in 0..warmup + frames {
-            let t = Instant::now();
-            self.renderer.render_into(gpu, &self.pipes, &frame, target)?;
-            gpu.wait()?;
-            if i >= warmup {
-                ms.push(t.elapsed().as_secs_f64() * 1e3);
-            }
-        }
-        ms.sort_by(f64::total_cmp);
-        Ok(ms)
+        let t = Instant::now();
+        let times = self.renderer.render_timed(gpu, &self.pipes, &frame, target)?;
+        Ok((t.elapsed().as_secs_f64() * 1e3, times))
     }
 }
 
@@ -731,28 +724,48 @@ pub(crate) fn run_bench(a: &BenchShadowsArgs) -> Result<()> {
         a.shadow.rays
     );
     println!(
-        "{:<18} {:>8} {:>8} {:>8} {:>10} {:>12} {:>10} {:>13}",
-        "run", "ms_p50", "ms_p95", "taps", "PSNR dB", "penumbra dB", "static dB", "static pen dB"
+        "{:<18} {:>8} {:>8} {:>9} {:>9} {:>6} {:>8} {:>9} {:>8} {:>10}",
+        "run", "ms_p50", "ms_p95", "map GPU", "light GPU", "taps", "PSNR", "penumbra", "static", "static pen"
     );
     let mut runs = Vec::new();
     let mut p50 = std::collections::BTreeMap::new();
-    let none = [None::<Technique>];
-    for t in none.into_iter().chain(Technique::GPU.map(Some)) {
-        let (name, make) = match t {
-            None => ("none", Technique::Pcf),
-            Some(t) => (t.name(), t),
-        };
-        let build = |r: &RoomScene| -> Result<RoomGpu> {
-            let mut g = RoomGpu::new(&gpu, r, make, Some(&cube), a.shadow.shadow_map_size, false)?;
-            if t.is_none() {
-                g.renderer.set_shadow_map(&gpu, None)?;
+    let techniques: Vec<Option<Technique>> = [None].into_iter().chain(Technique::GPU.map(Some)).collect();
+    let build = |r: &RoomScene, t: Option<Technique>| -> Result<RoomGpu> {
+        let mut g = RoomGpu::new(&gpu, r, t.unwrap_or(Technique::Pcf), Some(&cube), a.shadow.shadow_map_size, false)?;
+        if t.is_none() {
+            g.renderer.set_shadow_map(&gpu, None)?;
+        }
+        Ok(g)
+    };
+    let mut gpus: Vec<RoomGpu> = techniques.iter().map(|&t| build(&room, t)).collect::<Result<_>>()?;
+    // The techniques' frames interleaved, one of each in turn, so that
+    // what else the machine does weighs on them alike.
+    let mut timed: Vec<(Vec<f64>, PassTimes)> = vec![Default::default(); gpus.len()];
+    for i in 0..a.warmup + a.frames {
+        for (g, (ms, passes)) in gpus.iter_mut().zip(&mut timed) {
+            let (wall, times) = g.time_frame(&gpu, &view, &target)?;
+            if i >= a.warmup {
+                ms.push(wall);
+                for p in times {
+                    if let Some(v) = p.gpu_ms {
+                        passes.entry(p.label).or_default().push(v);
+                    }
+                }
             }
-            Ok(g)
-        };
-        let mut g = build(&room)?;
-        let ms = g.time(&gpu, &view, &target, a.warmup, a.frames)?;
+        }
+    }
+    for (ms, passes) in &mut timed {
+        ms.sort_by(f64::total_cmp);
+        passes.values_mut().for_each(|v| v.sort_by(f64::total_cmp));
+    }
+    for ((t, mut g), (ms, passes)) in techniques.into_iter().zip(gpus).zip(timed) {
+        let name = t.map_or("none", Technique::name);
+        let pass_p50 = |label: &str| passes.get(label).map(|v| crate::bench::percentile(v, 0.5));
+        // The shadows' GPU cost: the shadow map's pass and the lighting pass that reads it.
+        let (map_ms, light_ms) = (pass_p50("shadow map pass"), pass_p50("scene lighting pass"));
+        let shadow_gpu = light_ms.map(|l| l + map_ms.unwrap_or(0.0));
         let ((psnr, pixels), (pen, pen_pixels)) = visibility_psnr(&g.render(&gpu, &view, pw, ph, true)?, &want);
-        let mut gs = build(&still)?;
+        let mut gs = build(&still, t)?;
         let ((psnr_s, _), (pen_s, pen_pixels_s)) = visibility_psnr(&gs.render(&gpu, &view, pw, ph, true)?, &want_still);
         let taps = match t {
             None => 0,
@@ -762,15 +775,21 @@ pub(crate) fn run_bench(a: &BenchShadowsArgs) -> Result<()> {
             Some(_) => 1 + mobivis_render::scene::ShadowFilter::PCSS.taps() * (!room.dynamics.is_empty()) as u32,
         };
         let (m50, m95) = (crate::bench::percentile(&ms, 0.5), crate::bench::percentile(&ms, 0.95));
-        p50.insert(name, m50);
+        p50.insert(name, (m50, shadow_gpu));
+        let opt = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{v:.2}"));
         println!(
-            "{:<18} {m50:>8.2} {m95:>8.2} {taps:>8} {psnr:>10.2} {pen:>12.2} {psnr_s:>10.2} {pen_s:>13.2}",
-            format!("mobivis/{name}")
+            "{:<18} {m50:>8.2} {m95:>8.2} {:>9} {:>9} {taps:>6} {psnr:>8.2} {pen:>9.2} {psnr_s:>8.2} {pen_s:>10.2}",
+            format!("mobivis/{name}"),
+            opt(map_ms),
+            opt(light_ms)
         );
         runs.push(json!({
             "name": format!("mobivis/{name}"),
             "ms_p50": m50,
             "ms_p95": m95,
+            "shadow_map_pass_gpu_ms_p50": map_ms,
+            "lighting_pass_gpu_ms_p50": light_ms,
+            "geometry_pass_gpu_ms_p50": pass_p50("scene geometry pass"),
             "frames": a.frames,
             "width": w,
             "height": h,
@@ -789,8 +808,8 @@ pub(crate) fn run_bench(a: &BenchShadowsArgs) -> Result<()> {
         }));
     }
     println!(
-        "{:<18} {traced_ms:>8.0} {:>8} {:>8} {:>10} {:>12} {:>10} {:>13}",
-        "mobivis/raytraced", "", a.shadow.rays, "ref", "ref", "ref", "ref"
+        "{:<18} {traced_ms:>8.0} {:>8} {:>9} {:>9} {:>6} {:>8} {:>9} {:>8} {:>10}",
+        "mobivis/raytraced", "", "CPU", "", a.shadow.rays, "ref", "ref", "ref", "ref"
     );
     runs.push(json!({
         "name": "mobivis/raytraced",
@@ -801,14 +820,22 @@ pub(crate) fn run_bench(a: &BenchShadowsArgs) -> Result<()> {
         "height": ph,
         "rays_per_pixel": a.shadow.rays,
     }));
-    let (c, p) = (p50["cubemap"], p50["pcf"]);
-    let base = p50["none"];
+    let ((c, cg), (p, pg)) = (p50["cubemap"], p50["pcf"]);
+    let (base, base_g) = p50["none"];
     println!(
-        "cubemap / pcf frame time: {:.3} (shadow cost over no shadows: cubemap {:.2} ms, pcf {:.2} ms); cubemap baked in {bake_ms:.0} ms",
+        "cubemap / pcf frame time: {:.3} (over no shadows: cubemap +{:.2} ms, pcf +{:.2} ms); cubemap baked in {bake_ms:.0} ms",
         c / p,
         c - base,
         p - base
     );
+    if let (Some(cg), Some(pg), Some(bg)) = (cg, pg, base_g) {
+        println!(
+            "GPU time of the shadows (map pass + lighting pass): cubemap / pcf {:.3} (over no shadows: cubemap +{:.2} ms, pcf +{:.2} ms)",
+            cg / pg,
+            cg - bg,
+            pg - bg
+        );
+    }
     match &a.json {
         Some(path) => crate::bench::write_bench_json(path, "shadows", caps, &room.name, runs),
         None => Ok(()),

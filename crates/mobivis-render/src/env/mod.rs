@@ -54,6 +54,19 @@ fn rgba16f_texture(
     mips: u32,
     usage: wgpu::TextureUsages,
 ) -> Result<wgpu::Texture, GpuError> {
+    layered_texture(gpu, label, size, layers, mips, FORMAT, usage)
+}
+
+/// A texture of `format` of `layers` square layers with `mips` levels.
+fn layered_texture(
+    gpu: &Gpu,
+    label: &str,
+    size: u32,
+    layers: u32,
+    mips: u32,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+) -> Result<wgpu::Texture, GpuError> {
     gpu.scoped(label, || {
         gpu.device.create_texture(&wgpu::TextureDescriptor {
             label: Some(label),
@@ -61,7 +74,7 @@ fn rgba16f_texture(
             mip_level_count: mips,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: FORMAT,
+            format,
             usage,
             view_formats: &[],
         })
@@ -81,6 +94,40 @@ impl GpuCubemap {
             return Err(GpuError::Unsupported("colour and alpha cubemaps differ in size or levels".into()));
         }
         Self::upload_with(gpu, rgb, Some(alpha), "local cubemap")
+    }
+
+    /// Uploads channel 0 of every level of `cube` as R8Unorm (clamped to
+    /// [0, 1]): a local cubemap's opacity, an eighth of RGBA16F's bytes per
+    /// fetch.
+    pub fn upload_r8(gpu: &Gpu, cube: &Cubemap, label: &str) -> Result<Self, GpuError> {
+        let size = cube.size();
+        let mips = cube.mip_count() as u32;
+        let usage = wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST;
+        let texture = layered_texture(gpu, label, size, 6, mips, wgpu::TextureFormat::R8Unorm, usage)?;
+        for m in 0..mips {
+            let s = cube.level_size(m as usize);
+            for face in Face::ALL {
+                let texels: Vec<u8> =
+                    cube.face(m as usize, face).iter().map(|p| (p[0].clamp(0.0, 1.0) * 255.0).round() as u8).collect();
+                gpu.queue.write_texture(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &texture,
+                        mip_level: m,
+                        origin: wgpu::Origin3d { x: 0, y: 0, z: face.index() as u32 },
+                        aspect: wgpu::TextureAspect::All,
+                    },
+                    &texels,
+                    wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(s), rows_per_image: Some(s) },
+                    wgpu::Extent3d { width: s, height: s, depth_or_array_layers: 1 },
+                );
+            }
+        }
+        let view = texture.create_view(&wgpu::TextureViewDescriptor {
+            label: Some(&format!("{label} cube view")),
+            dimension: Some(wgpu::TextureViewDimension::Cube),
+            ..Default::default()
+        });
+        Ok(GpuCubemap { texture, view, size, mips })
     }
 
     fn upload_with(gpu: &Gpu, cube: &Cubemap, alpha: Option<&Cubemap>, label: &str) -> Result<Self, GpuError> {

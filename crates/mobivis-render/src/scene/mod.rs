@@ -101,11 +101,22 @@ pub(crate) fn begin_pass<'e>(
     colors: &[Option<mobivis_gpu::wgpu::RenderPassColorAttachment<'_>>],
     depth: Option<mobivis_gpu::wgpu::RenderPassDepthStencilAttachment<'_>>,
 ) -> mobivis_gpu::wgpu::RenderPass<'e> {
+    begin_timed_pass(enc, label, colors, depth, None)
+}
+
+/// [`begin_pass`] with the timestamp writes of a [`mobivis_gpu::GpuTimer`], where given.
+pub(crate) fn begin_timed_pass<'e>(
+    enc: &'e mut mobivis_gpu::wgpu::CommandEncoder,
+    label: &str,
+    colors: &[Option<mobivis_gpu::wgpu::RenderPassColorAttachment<'_>>],
+    depth: Option<mobivis_gpu::wgpu::RenderPassDepthStencilAttachment<'_>>,
+    timestamps: Option<mobivis_gpu::wgpu::RenderPassTimestampWrites<'_>>,
+) -> mobivis_gpu::wgpu::RenderPass<'e> {
     enc.begin_render_pass(&mobivis_gpu::wgpu::RenderPassDescriptor {
         label: Some(label),
         color_attachments: colors,
         depth_stencil_attachment: depth,
-        timestamp_writes: None,
+        timestamp_writes: timestamps,
         occlusion_query_set: None,
         multiview_mask: None,
     })
@@ -119,7 +130,19 @@ pub(crate) fn fullscreen(
     pipeline: &mobivis_gpu::wgpu::RenderPipeline,
     groups: &[&mobivis_gpu::wgpu::BindGroup],
 ) {
-    let mut pass = begin_pass(enc, label, &[clear_to(view)], None);
+    fullscreen_timed(enc, label, view, pipeline, groups, None)
+}
+
+/// [`fullscreen`] with timestamp writes, where given.
+pub(crate) fn fullscreen_timed(
+    enc: &mut mobivis_gpu::wgpu::CommandEncoder,
+    label: &str,
+    view: &mobivis_gpu::wgpu::TextureView,
+    pipeline: &mobivis_gpu::wgpu::RenderPipeline,
+    groups: &[&mobivis_gpu::wgpu::BindGroup],
+    timestamps: Option<mobivis_gpu::wgpu::RenderPassTimestampWrites<'_>>,
+) {
+    let mut pass = begin_timed_pass(enc, label, &[clear_to(view)], None, timestamps);
     pass.set_pipeline(pipeline);
     for (i, g) in groups.iter().enumerate() {
         pass.set_bind_group(i as u32, *g, &[]);

@@ -16,7 +16,7 @@ use mobivis_gpu::{Gpu, GpuError, OffscreenTarget, wgpu};
 
 use super::gbuffer::{GBuffer, PACK_WGSL, output_wgsl, wgpu_format};
 use super::shadow_map::{LightFrustum, ShadowMap, ShadowMapSettings, light_frustum};
-use super::{begin_pass, clear_to, fullscreen, target_2d, texture_2d};
+use super::{begin_pass, begin_timed_pass, clear_to, fullscreen_timed, target_2d, texture_2d};
 use crate::env::GpuCubemap;
 
 const SHADE_WGSL: &str = include_str!("shade.wgsl");
@@ -272,6 +272,7 @@ pub struct SceneRenderer {
     /// The local cubemap of soft shadows (a 1² stand-in until one is set)
     /// and, once set, its uniform words.
     shadow_cube: GpuCubemap,
+    shadow_opacity: GpuCubemap,
     shadow: Option<[f32; 12]>,
     /// The shadow map of the first point light, where set, and the 1²
     /// stand-in depth map and the comparison sampler the frame group binds.
@@ -347,13 +348,14 @@ fn buffer(gpu: &Gpu, label: &str, bytes: &[u8], usage: wgpu::BufferUsages) -> Re
 const FRAME_BYTES: usize = 736;
 
 /// The frame group: the uniform, the GGX cube, the DFG table, the local
-/// cubemap of shadows, the shadow map (twice: for comparisons and as
-/// float), the environment sampler and the shadow map's comparison sampler.
+/// cubemap's colour and opacity (R8: what the shadows read), the shadow map
+/// (twice: for comparisons and as float), the environment sampler and the
+/// shadow map's comparison sampler.
 fn frame_bind_group(
     gpu: &Gpu,
     layout: &wgpu::BindGroupLayout,
     uniform: &wgpu::Buffer,
-    [ggx, dfg, shadow, map]: [&wgpu::TextureView; 4],
+    [ggx, dfg, shadow, map, opacity]: [&wgpu::TextureView; 5],
     [sampler, compare]: [&wgpu::Sampler; 2],
 ) -> wgpu::BindGroup {
     gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -368,6 +370,7 @@ fn frame_bind_group(
             wgpu::BindGroupEntry { binding: 5, resource: wgpu::BindingResource::TextureView(map) },
             wgpu::BindGroupEntry { binding: 6, resource: wgpu::BindingResource::TextureView(map) },
             wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::Sampler(compare) },
+            wgpu::BindGroupEntry { binding: 8, resource: wgpu::BindingResource::TextureView(opacity) },
         ],
     })
 }
@@ -582,6 +585,7 @@ impl SceneRenderer {
                 ),
                 entry(6, frag, tex_ty(wgpu::TextureViewDimension::D2, false)),
                 entry(7, frag, wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison)),
+                entry(8, frag, tex_ty(wgpu::TextureViewDimension::Cube, true)),
             ],
         });
         let material_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -633,6 +637,7 @@ impl SceneRenderer {
             ..Default::default()
         });
         let shadow_cube = GpuCubemap::upload(gpu, &Cubemap::from_fn(1, |_| [0.0; 3]))?;
+        let shadow_opacity = GpuCubemap::upload_r8(gpu, &Cubemap::from_fn(1, |_| [0.0; 3]), "scene no local cubemap")?;
         let no_shadow_map = target_2d(
             gpu,
             "scene no shadow map",
@@ -653,7 +658,7 @@ impl SceneRenderer {
             gpu,
             &frame_layout,
             &frame_buffer,
-            [&ggx_view, &dfg_view, &shadow_cube.view, &no_shadow_map],
+            [&ggx_view, &dfg_view, &shadow_cube.view, &no_shadow_map, &shadow_opacity.view],
             [&env_sampler, &compare_sampler],
         );
         // Textures and materials.
@@ -815,6 +820,7 @@ impl SceneRenderer {
             dfg_view,
             env_sampler,
             shadow_cube,
+            shadow_opacity,
             shadow: None,
             shadow_map: None,
             no_shadow_map,
@@ -832,9 +838,12 @@ impl SceneRenderer {
     /// Shadows every point light with a static local cubemap (Bala & Lopez
     /// Mendez 2016; the lookup of [`mobivis_data::local_cubemap`]): one
     /// corrected fetch per light per pixel, in the forward and the deferred
-    /// lighting pass alike, softened by the light's radius.
+    /// lighting pass alike, softened by the light's radius. The shadows read
+    /// the opacity from an R8 cube (one byte per texel fetched); the colour
+    /// goes up as RGBA16F for the reflections ([`Self::set_local_reflections`]).
     pub fn set_local_cubemap(&mut self, gpu: &Gpu, cube: &LocalCubemap) -> Result<(), GpuError> {
         self.shadow_cube = GpuCubemap::upload_rgba(gpu, &cube.colour, &cube.alpha)?;
+        self.shadow_opacity = GpuCubemap::upload_r8(gpu, &cube.alpha, "local cubemap opacity")?;
         let (lo, hi, c) = (cube.bbox_min, cube.bbox_max, cube.position);
         self.shadow = Some([
             lo.x,
@@ -901,7 +910,7 @@ impl SceneRenderer {
             gpu,
             &self.frame_layout,
             &self.frame_buffer,
-            [&self.ggx_view, &self.dfg_view, &self.shadow_cube.view, map],
+            [&self.ggx_view, &self.dfg_view, &self.shadow_cube.view, map, &self.shadow_opacity.view],
             [&self.env_sampler, &self.compare_sampler],
         );
     }
@@ -1321,6 +1330,34 @@ impl SceneRenderer {
         frame: &SceneFrame<'_>,
         target: &OffscreenTarget,
     ) -> Result<(), GpuError> {
+        self.record_frame(gpu, pipes, frame, target, None)
+    }
+
+    /// [`Self::render_into`], waiting for the GPU: the GPU time of each pass
+    /// (`shadow map pass`, `scene geometry pass`, `scene lighting pass`, …
+    /// in the order they ran; `gpu_ms` is `None` where the adapter has no
+    /// timestamps).
+    pub fn render_timed(
+        &self,
+        gpu: &Gpu,
+        pipes: &PathPipelines,
+        frame: &SceneFrame<'_>,
+        target: &OffscreenTarget,
+    ) -> Result<Vec<mobivis_gpu::PassTime>, GpuError> {
+        let mut timer = mobivis_gpu::GpuTimer::new(gpu, 4);
+        self.record_frame(gpu, pipes, frame, target, Some(&mut timer))?;
+        gpu.wait()?;
+        timer.read(gpu)
+    }
+
+    fn record_frame(
+        &self,
+        gpu: &Gpu,
+        pipes: &PathPipelines,
+        frame: &SceneFrame<'_>,
+        target: &OffscreenTarget,
+        mut timer: Option<&mut mobivis_gpu::GpuTimer>,
+    ) -> Result<(), GpuError> {
         let (w, h) = (target.width, target.height);
         let light = self.shadow_frustum(frame)?;
         self.write_frame(gpu, frame, w, h);
@@ -1333,12 +1370,15 @@ impl SceneRenderer {
         gpu.scoped("scene frame", || {
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("scene frame") });
             if let (Some(m), Some((f, _, _))) = (&self.shadow_map, &light) {
-                m.record(gpu, &mut enc, f, |pass, k| self.draw_mesh_geometry(pass, k));
+                let ts = timer.as_mut().and_then(|t| t.pass("shadow map pass"));
+                m.record(gpu, &mut enc, f, ts, |pass, k| self.draw_mesh_geometry(pass, k));
             }
             match pipes.path {
                 ShadingPath::Forward => {
                     let depth = Some(depth_attachment(t.depth_view(), wgpu::StoreOp::Discard));
-                    let mut pass = begin_pass(&mut enc, "scene forward pass", &[clear_to(&target.view)], depth);
+                    let ts = timer.as_mut().and_then(|t| t.pass("scene forward pass"));
+                    let colors = [clear_to(&target.view)];
+                    let mut pass = begin_timed_pass(&mut enc, "scene forward pass", &colors, depth, ts);
                     if let Some(bg) = &pipes.background {
                         pass.set_pipeline(bg);
                         pass.set_bind_group(0, &self.frame_group, &[]);
@@ -1356,23 +1396,25 @@ impl SceneRenderer {
                             wgpu::StoreOp::Discard
                         };
                         let depth = Some(depth_attachment(t.depth_view(), store));
-                        let mut pass = begin_pass(&mut enc, "scene geometry pass", &colors, depth);
+                        let ts = timer.as_mut().and_then(|t| t.pass("scene geometry pass"));
+                        let mut pass = begin_timed_pass(&mut enc, "scene geometry pass", &colors, depth, ts);
                         self.draw_meshes(&mut pass, &pipes.first);
                     }
                     let (lp, _) = pipes.lighting.as_ref().expect("deferred pipelines have a lighting pass");
                     // fat: into an RGBA16F light buffer, tone mapped by a pass of its own.
                     let out = t.hdr.as_ref().map(|h| &h.1).unwrap_or(&target.view);
-                    fullscreen(&mut enc, "scene lighting pass", out, lp, &[&self.frame_group, &t.groups[0]]);
+                    let ts = timer.as_mut().and_then(|t| t.pass("scene lighting pass"));
+                    let groups = [&self.frame_group, &t.groups[0]];
+                    fullscreen_timed(&mut enc, "scene lighting pass", out, lp, &groups, ts);
                     if let Some((tp, _)) = &pipes.tonemap {
-                        fullscreen(
-                            &mut enc,
-                            "scene tonemap pass",
-                            &target.view,
-                            tp,
-                            &[&self.frame_group, &t.groups[1]],
-                        );
+                        let ts = timer.as_mut().and_then(|t| t.pass("scene tonemap pass"));
+                        let groups = [&self.frame_group, &t.groups[1]];
+                        fullscreen_timed(&mut enc, "scene tonemap pass", &target.view, tp, &groups, ts);
                     }
                 }
+            }
+            if let Some(t) = timer.as_mut() {
+                t.resolve(&mut enc);
             }
             gpu.queue.submit([enc.finish()]);
         })?;

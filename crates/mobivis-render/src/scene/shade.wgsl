@@ -52,6 +52,8 @@ struct Frame {
 @group(0) @binding(5) var shadow_depth: texture_depth_2d;
 @group(0) @binding(6) var shadow_depth_raw: texture_2d<f32>;
 @group(0) @binding(7) var shadow_cmp: sampler_comparison;
+// The local cubemap's opacity alone (R8): what its shadows fetch.
+@group(0) @binding(8) var shadow_opacity: texture_cube<f32>;
 
 fn sh_irradiance(n: vec3<f32>) -> vec3<f32> {
     let x = n.x;
@@ -104,23 +106,23 @@ fn local_box_exit(p: vec3<f32>, l: vec3<f32>) -> f32 {
 // projected onto the occluder. 1 outside the box.
 fn local_shadow(p: vec3<f32>, light: vec3<f32>, radius: f32) -> f32 {
     let to = light - p;
-    let dist = length(to);
-    if (dist <= 0.0) {
+    let dist2 = dot(to, to);
+    if (dist2 <= 0.0) {
         return 1.0;
     }
-    let l = to / dist;
-    let t_hit = local_box_exit(p, l);
+    let inv_dist = inverseSqrt(dist2);
+    let t_hit = local_box_exit(p, to * inv_dist);
     if (t_hit < 0.0) {
         return 1.0;
     }
-    let dir = p + t_hit * l - frame.shadow_capture.xyz;
-    let d = max(length(dir), 1e-6);
-    let a = abs(dir) / d;
-    let m = max(a.x, max(a.y, a.z));
-    let texel = 2.0 / frame.shadow_max.w * m * m;
-    let r = t_hit * radius / max(dist, 1e-6);
-    let lod = clamp(log2(max(r / (texel * d), 1.0)), 0.0, frame.shadow_capture.w - 1.0);
-    return 1.0 - textureSampleLevel(shadow_cube, env_sampler, dir, lod).a;
+    let dir = p + t_hit * inv_dist * to - frame.shadow_capture.xyz;
+    // r / (θ_texel·|dir|) with r = t_hit·R/|L − p| and θ_texel = 2/size ·
+    // (m/|dir|)², m the largest |component|: r·|dir|·size / (2·m²).
+    let a = abs(dir);
+    let m = max(max(a.x, a.y), max(a.z, 1e-6));
+    let ratio = t_hit * radius * inv_dist * length(dir) * frame.shadow_max.w / (2.0 * m * m);
+    let lod = clamp(log2(max(ratio, 1.0)), 0.0, frame.shadow_capture.w - 1.0);
+    return 1.0 - textureSampleLevel(shadow_opacity, env_sampler, dir, lod).r;
 }
 
 // Point k of n of a Vogel (golden-angle) spiral filling the unit disc evenly.

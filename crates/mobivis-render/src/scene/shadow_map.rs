@@ -243,23 +243,19 @@ impl ShadowMap {
     }
 
     /// Records the depth pass from the light through `f` over the casters
-    /// (`draw(pass, mesh)` binds and draws one uploaded mesh).
+    /// (`draw(pass, mesh)` binds and draws one uploaded mesh), with
+    /// `timestamps` where given.
     pub(crate) fn record<'a>(
         &'a self,
         gpu: &Gpu,
         enc: &'a mut wgpu::CommandEncoder,
         f: &LightFrustum,
+        timestamps: Option<wgpu::RenderPassTimestampWrites<'_>>,
         mut draw: impl FnMut(&mut wgpu::RenderPass<'_>, usize),
     ) {
         gpu.queue.write_buffer(&self.uniform, 0, bytemuck::cast_slice(&f.view_proj.to_cols_array()));
-        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("shadow map pass"),
-            color_attachments: &[],
-            depth_stencil_attachment: Some(super::renderer::depth_attachment(&self.view, wgpu::StoreOp::Store)),
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let depth = Some(super::renderer::depth_attachment(&self.view, wgpu::StoreOp::Store));
+        let mut pass = super::begin_timed_pass(enc, "shadow map pass", &[], depth, timestamps);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, &self.group, &[]);
         for &i in &self.casters {
