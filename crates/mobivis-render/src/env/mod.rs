@@ -100,58 +100,42 @@ impl GpuCubemap {
     /// [0, 1]): a local cubemap's opacity, an eighth of RGBA16F's bytes per
     /// fetch.
     pub fn upload_r8(gpu: &Gpu, cube: &Cubemap, label: &str) -> Result<Self, GpuError> {
-        let size = cube.size();
-        let mips = cube.mip_count() as u32;
-        let usage = wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST;
-        let texture = layered_texture(gpu, label, size, 6, mips, wgpu::TextureFormat::R8Unorm, usage)?;
-        for m in 0..mips {
-            let s = cube.level_size(m as usize);
-            for face in Face::ALL {
-                let texels: Vec<u8> =
-                    cube.face(m as usize, face).iter().map(|p| (p[0].clamp(0.0, 1.0) * 255.0).round() as u8).collect();
-                gpu.queue.write_texture(
-                    wgpu::TexelCopyTextureInfo {
-                        texture: &texture,
-                        mip_level: m,
-                        origin: wgpu::Origin3d { x: 0, y: 0, z: face.index() as u32 },
-                        aspect: wgpu::TextureAspect::All,
-                    },
-                    &texels,
-                    wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(s), rows_per_image: Some(s) },
-                    wgpu::Extent3d { width: s, height: s, depth_or_array_layers: 1 },
-                );
-            }
-        }
-        let view = texture.create_view(&wgpu::TextureViewDescriptor {
-            label: Some(&format!("{label} cube view")),
-            dimension: Some(wgpu::TextureViewDimension::Cube),
-            ..Default::default()
-        });
-        Ok(GpuCubemap { texture, view, size, mips })
+        Self::upload_texels(gpu, cube, label, wgpu::TextureFormat::R8Unorm, 1, |m, face| {
+            cube.face(m, face).iter().map(|p| (p[0].clamp(0.0, 1.0) * 255.0).round() as u8).collect()
+        })
     }
 
     fn upload_with(gpu: &Gpu, cube: &Cubemap, alpha: Option<&Cubemap>, label: &str) -> Result<Self, GpuError> {
+        Self::upload_texels(gpu, cube, label, FORMAT, 8, |m, face| {
+            let a = alpha.map(|a| a.face(m, face));
+            let texels: Vec<half::f16> = cube
+                .face(m, face)
+                .iter()
+                .enumerate()
+                .flat_map(|(i, p)| [p[0], p[1], p[2], a.map_or(1.0, |a| a[i][0])])
+                .map(|v| half::f16::from_f32(v.clamp(0.0, 65504.0)))
+                .collect();
+            bytemuck::cast_slice(&texels).to_vec()
+        })
+    }
+
+    /// A cube of `cube`'s size and levels in `format` (`bpp` bytes per
+    /// texel), each face of each level filled with `texels(level, face)`.
+    fn upload_texels(
+        gpu: &Gpu,
+        cube: &Cubemap,
+        label: &str,
+        format: wgpu::TextureFormat,
+        bpp: u32,
+        texels: impl Fn(usize, Face) -> Vec<u8>,
+    ) -> Result<Self, GpuError> {
         let size = cube.size();
         let mips = cube.mip_count() as u32;
-        let texture = rgba16f_texture(
-            gpu,
-            label,
-            size,
-            6,
-            mips,
-            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        )?;
+        let usage = wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST;
+        let texture = layered_texture(gpu, label, size, 6, mips, format, usage)?;
         for m in 0..mips {
             let s = cube.level_size(m as usize);
             for face in Face::ALL {
-                let a = alpha.map(|a| a.face(m as usize, face));
-                let texels: Vec<half::f16> = cube
-                    .face(m as usize, face)
-                    .iter()
-                    .enumerate()
-                    .flat_map(|(i, p)| [p[0], p[1], p[2], a.map_or(1.0, |a| a[i][0])])
-                    .map(|v| half::f16::from_f32(v.clamp(0.0, 65504.0)))
-                    .collect();
                 gpu.queue.write_texture(
                     wgpu::TexelCopyTextureInfo {
                         texture: &texture,
@@ -159,8 +143,8 @@ impl GpuCubemap {
                         origin: wgpu::Origin3d { x: 0, y: 0, z: face.index() as u32 },
                         aspect: wgpu::TextureAspect::All,
                     },
-                    bytemuck::cast_slice(&texels),
-                    wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(s * 8), rows_per_image: Some(s) },
+                    &texels(m as usize, face),
+                    wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(s * bpp), rows_per_image: Some(s) },
                     wgpu::Extent3d { width: s, height: s, depth_or_array_layers: 1 },
                 );
             }
