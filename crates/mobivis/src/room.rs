@@ -274,11 +274,12 @@ impl Technique {
 /// The light and the shadow resources `render room` and `bench shadows` share.
 #[derive(Debug, Clone, Args)]
 pub(crate) struct ShadowArgs {
-    /// The spherical light's centre X,Y,Z (default: outside the built-in room's windows, or outside the scene's −Z
-    /// side like it).
+    /// The spherical light's centre X,Y,Z (default: outside the built-in scene's windows, or outside a file's −Z
+    /// side above it, where the room has its own).
     #[arg(long, value_name = "X,Y,Z")]
     pub(crate) light: Option<String>,
-    /// The light's radius (default 0.6 for the room, 5 % of the scene's diagonal otherwise).
+    /// The light's radius (default: the built-in scene's, 0.6 in the room and 0.5 in the gallery; 5 % of a file's
+    /// diagonal).
     #[arg(long)]
     pub(crate) light_radius: Option<f32>,
     /// A `bake cubemap` folder to use (default: baked now, 256², at the scene's capture point).
