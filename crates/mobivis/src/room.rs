@@ -189,6 +189,7 @@ pub(crate) fn run_bake(a: &BakeCubemapArgs) -> Result<()> {
     let t = Instant::now();
     let cube = room.bake(at, bbox, a.size);
     let seconds = t.elapsed().as_secs_f64();
+    let lit = room_view(&room);
     let manifest = crate::outdir::write_folder(&a.output, "manifest.json", "a local cubemap", |tmp| {
         let bytes = mobivis_io::write_ktx2_cubemap_rgba(&tmp.join("cubemap.ktx2"), &cube.colour, &cube.alpha)?;
         let m = json!({
@@ -207,8 +208,8 @@ pub(crate) fn run_bake(a: &BakeCubemapArgs) -> Result<()> {
             "light": {
                 "position": room.light.to_array(),
                 "radius": room.light_radius,
-                "intensity": room_view(&room).intensity,
-                "ambient": room_view(&room).ambient,
+                "intensity": lit.intensity,
+                "ambient": lit.ambient,
             },
             "seconds": seconds,
         });
@@ -529,8 +530,9 @@ impl RoomGpu {
         reflections: bool,
     ) -> Result<RoomGpu> {
         use mobivis_render::scene::{SceneRenderer, ShadingPath, ShadowFilter, ShadowMapSettings};
+        // The renderer refuses a light inside its casters (exit 2); the
+        // commands check that before they open the GPU.
         let (scene, moving) = room.all_meshes();
-        room.check_frustum(technique)?;
         let env = constant_environment(room_view(room).ambient / std::f32::consts::PI);
         let mut renderer = SceneRenderer::new(gpu, &scene, Some(&env))?;
         if technique.uses_cubemap() {

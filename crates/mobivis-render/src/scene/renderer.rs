@@ -1167,6 +1167,18 @@ impl SceneRenderer {
     }
 
     pub(crate) fn write_frame(&self, gpu: &Gpu, frame: &SceneFrame<'_>, w: u32, h: u32) {
+        self.write_frame_with(gpu, frame, w, h, self.shadow_frustum(frame).ok().flatten());
+    }
+
+    /// [`Self::write_frame`] with the shadow map's frustum already found.
+    fn write_frame_with(
+        &self,
+        gpu: &Gpu,
+        frame: &SceneFrame<'_>,
+        w: u32,
+        h: u32,
+        light: Option<(LightFrustum, f32, usize)>,
+    ) {
         let SceneFrame { view, lights, points, tonemap, exposure } = *frame;
         let aspect = w as f32 / h as f32;
         let proj = view.projection(aspect);
@@ -1204,7 +1216,7 @@ impl SceneRenderer {
             u.extend([c.x, c.y, c.z, *r]);
         }
         u.extend(self.shadow.unwrap_or([0.0; 12]));
-        match (&self.shadow_map, self.shadow_frustum(frame).ok().flatten()) {
+        match (&self.shadow_map, light) {
             (Some(m), Some((f, radius, _))) => u.extend(m.words(&f, radius)),
             _ => u.extend([0.0; 24]),
         }
@@ -1360,7 +1372,7 @@ impl SceneRenderer {
     ) -> Result<(), GpuError> {
         let (w, h) = (target.width, target.height);
         let light = self.shadow_frustum(frame)?;
-        self.write_frame(gpu, frame, w, h);
+        self.write_frame_with(gpu, frame, w, h, light);
         let mut cache = pipes.targets.lock().unwrap_or_else(|e| e.into_inner());
         if cache.as_ref().is_none_or(|t| (t.width, t.height) != (w, h)) {
             *cache = Some(self.frame_targets(gpu, pipes, w, h)?);
