@@ -203,8 +203,117 @@ impl MprPlane {
     }
 }
 
+/// An axis-aligned MPR slice of a volume: grey pixels, RGBA8 ([`axis_slice`]).
+#[derive(Debug, Clone)]
+pub struct Slice {
+    /// RGBA8 pixels.
+    pub rgba: Vec<u8>,
+    /// Pixels.
+    pub width: u32,
+    /// Pixels.
+    pub height: u32,
+    /// The voxel slice shown.
+    pub index: u32,
+    /// Slices along the axis.
+    pub count: u32,
+}
+
+/// The slice `req` of `vol` in the grey window `window`, resampled
+/// (bilinear within the slice) so its longest side is `req.size` pixels
+/// with square physical pixels. Orientation is the radiological one for
+/// data in LPS order: axial (`z`) with the patient's front at the top,
+/// coronal (`y`) and sagittal (`x`) with the head at the top.
+pub fn axis_slice(vol: &crate::Volume, req: &crate::view::SliceRequest, window: (f32, f32)) -> Slice {
+    let dims = vol.dims();
+    let sp = vol.spacing();
+    let axis = req.axis.min(2);
+    // Image columns and rows: voxel axes, and whether rows run down the axis.
+    let (ca, ra, flip_rows) = match axis {
+        0 => (1, 2, true),
+        1 => (0, 2, true),
+        _ => (0, 1, false),
+    };
+    let count = dims[axis];
+    let index = ((req.position * count as f32) as u32).min(count - 1);
+    let (wmm, hmm) = (dims[ca] as f32 * sp[ca], dims[ra] as f32 * sp[ra]);
+    let longest = wmm.max(hmm).max(1e-6);
+    let width = ((req.size as f32 * wmm / longest).round() as u32).max(1);
+    let height = ((req.size as f32 * hmm / longest).round() as u32).max(1);
+    let (lo, hi) = window;
+    let inv = 1.0 / (hi - lo).max(1e-12);
+    let mut rgba = vec![255u8; (width * height * 4) as usize];
+    for py in 0..height {
+        let v = (py as f32 + 0.5) / height as f32 * dims[ra] as f32 - 0.5;
+        let v = if flip_rows { dims[ra] as f32 - 1.0 - v } else { v };
+        for px in 0..width {
+            let u = (px as f32 + 0.5) / width as f32 * dims[ca] as f32 - 0.5;
+            let at = |cu: i64, cv: i64| {
+                let mut p = [0i64; 3];
+                p[axis] = index as i64;
+                p[ca] = cu;
+                p[ra] = cv;
+                vol.voxel(p[0], p[1], p[2])
+            };
+            let (u0, v0) = (u.floor(), v.floor());
+            let (fu, fv) = (u - u0, v - v0);
+            let (u0, v0) = (u0 as i64, v0 as i64);
+            let top = at(u0, v0) * (1.0 - fu) + at(u0 + 1, v0) * fu;
+            let bottom = at(u0, v0 + 1) * (1.0 - fu) + at(u0 + 1, v0 + 1) * fu;
+            let value = top * (1.0 - fv) + bottom * fv;
+            let g = (((value - lo) * inv).clamp(0.0, 1.0) * 255.0).round() as u8;
+            let i = ((py * width + px) * 4) as usize;
+            rgba[i..i + 3].fill(g);
+        }
+    }
+    Slice { rgba, width, height, index, count }
+}
+
 #[cfg(test)]
 mod tests {
+    use crate::view::SliceRequest;
+    use crate::{Volume, VoxelData};
+
+    fn ramp() -> Volume {
+        // value = x + 10 y + 100 z on a 4×3×2 grid, spacing 1.
+        let mut v = Vec::new();
+        for z in 0..2 {
+            for y in 0..3 {
+                for x in 0..4 {
+                    v.push((x + 10 * y + 100 * z) as f32);
+                }
+            }
+        }
+        Volume::new([4, 3, 2], Vec3::ONE, VoxelData::F32(v)).unwrap()
+    }
+
+    #[test]
+    fn an_axial_slice_at_voxel_resolution_shows_the_voxels() {
+        let vol = ramp();
+        // One pixel per voxel: size = the longest side (4 voxels of x).
+        let req = SliceRequest { axis: 2, position: 0.9, window: None, size: 4 };
+        let s = axis_slice(&vol, &req, (0.0, 255.0));
+        assert_eq!((s.width, s.height, s.index, s.count), (4, 3, 1, 2));
+        for y in 0..3 {
+            for x in 0..4 {
+                let want = (x + 10 * y + 100) as f32;
+                let got = s.rgba[((y * 4 + x) * 4) as usize] as f32;
+                assert!((got - want).abs() <= 0.5, "({x},{y}): {got} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn coronal_slices_put_the_head_at_the_top_and_keep_the_aspect() {
+        let vol = ramp();
+        let req = SliceRequest { axis: 1, position: 0.0, window: None, size: 8 };
+        let s = axis_slice(&vol, &req, (0.0, 255.0));
+        // x (4 mm) across, z (2 mm) down: 8×4 pixels.
+        assert_eq!((s.width, s.height, s.index), (8, 4, 0));
+        let top = s.rgba[0] as f32;
+        let bottom = s.rgba[((3 * 8) * 4) as usize] as f32;
+        assert!(top > 90.0 && bottom < 10.0, "z = 1 (value ≥ 100) on top: {top}, {bottom}");
+    }
+
     use super::*;
 
     #[test]

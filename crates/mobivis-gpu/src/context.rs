@@ -37,6 +37,7 @@ impl std::str::FromStr for BackendChoice {
     }
 }
 
+#[cfg_attr(target_arch = "wasm32", allow(dead_code))]
 impl BackendChoice {
     fn backends(self) -> wgpu::Backends {
         match self {
@@ -146,6 +147,7 @@ impl std::fmt::Debug for Gpu {
     }
 }
 
+#[cfg(not(target_arch = "wasm32"))]
 fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
     let ty = match info.device_type {
         wgpu::DeviceType::DiscreteGpu => 0,
@@ -163,11 +165,15 @@ fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
 
 impl Gpu {
     /// Opens a GPU with options from the environment (see [`GpuOptions::from_env`]).
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn from_env() -> Result<Self, GpuError> {
         Self::new(GpuOptions::from_env()?)
     }
 
-    /// Opens the best adapter of the chosen backend with the tier's limits.
+    /// Opens the best adapter of the chosen backend with the tier's limits
+    /// and records uncaptured errors for [`Gpu::check`] (blocks: native only;
+    /// a page calls [`Gpu::open`]).
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn new(opts: GpuOptions) -> Result<Self, GpuError> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = opts.backend.backends();
@@ -176,27 +182,68 @@ impl Gpu {
         adapters.sort_by_key(|a| rank(&a.get_info()));
         let adapter =
             adapters.into_iter().next().ok_or_else(|| GpuError::NoAdapter { backend: opts.backend.name().into() })?;
+        let gpu = pollster::block_on(Self::open_adapter(adapter, opts.tier))?;
+        gpu.record_uncaptured_errors();
+        Ok(gpu)
+    }
+
+    /// Opens the adapter `instance` offers for `surface` (a page's canvas:
+    /// WebGL2 offers an adapter only for a surface) with the tier's limits —
+    /// the async form a browser needs, where GPU futures resolve only after
+    /// yielding to the event loop. Records no uncaptured errors: the host
+    /// decides (see [`Gpu::record_uncaptured_errors`]).
+    pub async fn open(
+        instance: &wgpu::Instance,
+        surface: Option<&wgpu::Surface<'_>>,
+        tier: Tier,
+    ) -> Result<Self, GpuError> {
+        let adapter = instance
+            .request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                compatible_surface: surface,
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| GpuError::NoAdapter { backend: one_line(&e.to_string()) })?;
+        Self::open_adapter(adapter, tier).await
+    }
+
+    /// Opens a device on `adapter` with the tier's limits and features.
+    pub async fn open_adapter(adapter: wgpu::Adapter, tier: Tier) -> Result<Self, GpuError> {
         let info = adapter.get_info();
-        let tier = opts.tier;
         let required_features = tier.features(adapter.features());
         let required_limits = tier.limits(&adapter.limits());
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("mobivis device"),
-            required_features,
-            required_limits,
-            memory_hints: wgpu::MemoryHints::MemoryUsage,
-            ..Default::default()
-        }))
-        .map_err(|e| GpuError::RequestDevice { adapter: info.name.clone(), reason: one_line(&e.to_string()) })?;
-        let uncaptured = Arc::new(Mutex::new(Vec::new()));
-        let sink = uncaptured.clone();
-        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("mobivis device"),
+                required_features,
+                required_limits,
+                memory_hints: wgpu::MemoryHints::MemoryUsage,
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| GpuError::RequestDevice { adapter: info.name.clone(), reason: one_line(&e.to_string()) })?;
+        Ok(Self::from_parts(adapter, device, queue, tier))
+    }
+
+    /// Wraps a device and queue the host program opened itself (its own
+    /// limits, features and error handler): mobivis renders into that
+    /// program's frames. `tier` says what the renderers may use; the
+    /// capability report reads the device's own limits and features.
+    pub fn from_parts(adapter: wgpu::Adapter, device: wgpu::Device, queue: wgpu::Queue, tier: Tier) -> Self {
+        let caps = capabilities(&adapter, &device, tier);
+        Gpu { adapter, device, queue, tier, caps, uncaptured: Arc::new(Mutex::new(Vec::new())) }
+    }
+
+    /// Installs an uncaptured-error handler on the device that records each
+    /// error for [`Gpu::check`] (replacing the host's handler, if any).
+    pub fn record_uncaptured_errors(&self) {
+        let sink = self.uncaptured.clone();
+        self.device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
             if let Ok(mut v) = sink.lock() {
                 v.push(one_line(&e.to_string()));
             }
         }));
-        let caps = capabilities(&adapter, &device, tier);
-        Ok(Gpu { adapter, device, queue, tier, caps, uncaptured })
     }
 
     /// The tier in force: renderers decide their path from it.
@@ -229,16 +276,29 @@ impl Gpu {
 
     /// Runs `f` inside validation and out-of-memory error scopes and returns
     /// the first error caught as a [`GpuError`] naming `context`.
+    ///
+    /// In a page the scopes' results arrive only after yielding to the event
+    /// loop, so there `f` runs unscoped and errors reach the device's
+    /// uncaptured-error handler (see [`Gpu::record_uncaptured_errors`] and
+    /// [`Gpu::check`]).
     pub fn scoped<T>(&self, context: &str, f: impl FnOnce() -> T) -> Result<T, GpuError> {
-        let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let val = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let out = f();
-        let v = pollster::block_on(val.pop());
-        let o = pollster::block_on(oom.pop());
-        if let Some(e) = o.or(v) {
-            return Err(GpuError::from_wgpu(context, e));
+        #[cfg(target_arch = "wasm32")]
+        {
+            let _ = context;
+            Ok(f())
         }
-        Ok(out)
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            let oom = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+            let val = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+            let out = f();
+            let v = pollster::block_on(val.pop());
+            let o = pollster::block_on(oom.pop());
+            if let Some(e) = o.or(v) {
+                return Err(GpuError::from_wgpu(context, e));
+            }
+            Ok(out)
+        }
     }
 
     /// Returns the first uncaptured error recorded since the last check.
@@ -252,9 +312,25 @@ impl Gpu {
         Err(GpuError::Validation { context: context.into(), message })
     }
 
-    /// Blocks until the GPU is idle.
+    /// A future that resolves once the work submitted so far is done
+    /// (`onSubmittedWorkDone`): the page's frame timing. Natively it needs
+    /// [`Gpu::wait`] (or a poll) to resolve; in a page, polling as the event
+    /// loop runs.
+    pub fn work_done(&self) -> impl std::future::Future<Output = Result<(), GpuError>> + use<> {
+        let done = crate::target::Completion::default();
+        let signal = done.clone();
+        self.queue.on_submitted_work_done(move || signal.complete(Ok(())));
+        async move { done.await.map_err(GpuError::Readback) }
+    }
+
+    /// Blocks until the GPU is idle (in a page it cannot block: it only
+    /// polls, and work completes as the event loop runs).
     pub fn wait(&self) -> Result<(), GpuError> {
-        self.device.poll(wgpu::PollType::wait_indefinitely()).map(|_| ()).map_err(|e| GpuError::Readback(e.to_string()))
+        #[cfg(target_arch = "wasm32")]
+        let poll = wgpu::PollType::Poll;
+        #[cfg(not(target_arch = "wasm32"))]
+        let poll = wgpu::PollType::wait_indefinitely();
+        self.device.poll(poll).map(|_| ()).map_err(|e| GpuError::Readback(e.to_string()))
     }
 }
 
@@ -303,6 +379,7 @@ fn capabilities(adapter: &wgpu::Adapter, device: &wgpu::Device, tier: Tier) -> C
 /// that the test skipped and returns `None` — unless `MOBIVIS_REQUIRE_GPU=1`,
 /// in which case it panics with the reason (CI sets it, so a missing driver
 /// fails the build instead of skipping silently).
+#[cfg(not(target_arch = "wasm32"))]
 pub fn test_gpu() -> Option<Gpu> {
     match Gpu::from_env() {
         Ok(g) => Some(g),

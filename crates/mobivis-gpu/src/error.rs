@@ -49,6 +49,7 @@ pub enum GpuError {
 }
 
 impl GpuError {
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
     pub(crate) fn from_wgpu(context: &str, e: wgpu::Error) -> Self {
         match e {
             wgpu::Error::OutOfMemory { .. } => GpuError::OutOfMemory { context: context.to_string() },

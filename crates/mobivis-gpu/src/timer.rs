@@ -1,6 +1,6 @@
 //! GPU timestamps per pass, where the adapter supports them.
 
-use crate::target::map_read;
+use crate::target::{block_on, map_read_async};
 use crate::{Gpu, GpuError};
 
 /// How long one pass took.
@@ -51,6 +51,11 @@ impl GpuTimer {
         GpuTimer { set, labels: Vec::new(), capacity: passes, period_ns }
     }
 
+    /// A timer that records labels only (no timestamp queries).
+    pub fn new_disabled(gpu: &Gpu) -> Self {
+        GpuTimer { set: None, labels: Vec::new(), capacity: 0, period_ns: gpu.queue.get_timestamp_period() as f64 }
+    }
+
     /// Whether GPU timestamps are recorded.
     pub fn enabled(&self) -> bool {
         self.set.is_some()
@@ -80,13 +85,19 @@ impl GpuTimer {
         }
     }
 
-    /// Reads the pass times (after the encoder with [`GpuTimer::resolve`] was submitted).
+    /// Reads the pass times (after the encoder with [`GpuTimer::resolve`]
+    /// was submitted; blocks).
     pub fn read(&mut self, gpu: &Gpu) -> Result<Vec<PassTime>, GpuError> {
+        block_on(gpu, self.read_async(gpu))
+    }
+
+    /// [`Self::read`] without blocking: the form a page awaits.
+    pub async fn read_async(&mut self, gpu: &Gpu) -> Result<Vec<PassTime>, GpuError> {
         let labels = std::mem::take(&mut self.labels);
         let Some((_, _, read)) = &self.set else {
             return Ok(labels.into_iter().map(|label| PassTime { label, gpu_ms: None }).collect());
         };
-        let bytes = map_read(gpu, read)?;
+        let bytes = map_read_async(gpu, read).await?;
         let ts: Vec<u64> = bytes.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap_or([0; 8]))).collect();
         Ok(labels
             .into_iter()
@@ -99,5 +110,38 @@ impl GpuTimer {
                 PassTime { label, gpu_ms }
             })
             .collect())
+    }
+}
+
+/// A frame being recorded: the command encoder passes record into and the
+/// timestamps of those passes. Passes only record; whoever owns the frame
+/// loop submits ([`FrameEncoder::finish`]).
+#[derive(Debug)]
+pub struct FrameEncoder {
+    /// The encoder.
+    pub encoder: wgpu::CommandEncoder,
+    /// The passes' timestamps (labels only where the adapter has none).
+    pub timer: GpuTimer,
+}
+
+impl FrameEncoder {
+    /// An encoder labelled `label` with timestamps for up to `passes` passes.
+    pub fn new(gpu: &Gpu, label: &str, passes: u32) -> Self {
+        let encoder = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        FrameEncoder { encoder, timer: GpuTimer::new(gpu, passes) }
+    }
+
+    /// Wraps a host program's own encoder (no timestamps): mobivis passes
+    /// record into it, and the host takes it back (`.encoder`) to submit
+    /// with its own work.
+    pub fn wrap(gpu: &Gpu, encoder: wgpu::CommandEncoder) -> Self {
+        FrameEncoder { encoder, timer: GpuTimer::new_disabled(gpu) }
+    }
+
+    /// Resolves the timestamps and finishes the encoder: the command buffer
+    /// to submit, and the timer to read after it ran.
+    pub fn finish(mut self) -> (wgpu::CommandBuffer, GpuTimer) {
+        self.timer.resolve(&mut self.encoder);
+        (self.encoder.finish(), self.timer)
     }
 }

@@ -280,17 +280,11 @@ pub(crate) fn read_file(path: &Path, opts: &ReadOptions) -> Result<Volume, IoErr
 
 /// Reads the largest series in a folder.
 pub(crate) fn read_series(dir: &Path, opts: &ReadOptions) -> Result<Volume, IoError> {
-    let entries = std::fs::read_dir(dir).map_err(|e| IoError::os(dir, "read folder", e))?;
-    let mut files: Vec<PathBuf> = Vec::new();
-    for e in entries {
-        let e = e.map_err(|e| IoError::os(dir, "read folder", e))?;
-        let name = e.file_name().to_string_lossy().to_string();
-        if name.starts_with('.') || name.eq_ignore_ascii_case("DICOMDIR") || !e.path().is_file() {
-            continue;
-        }
-        files.push(e.path());
-    }
-    files.sort();
+    let mut files: Vec<PathBuf> = crate::source::list_files(dir)?;
+    files.retain(|f| {
+        let name = f.file_name().unwrap_or_default().to_string_lossy();
+        !name.starts_with('.') && !name.eq_ignore_ascii_case("DICOMDIR")
+    });
     let mut slices = Vec::new();
     let mut used = 0u64;
     for f in files {

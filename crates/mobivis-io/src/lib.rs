@@ -128,7 +128,7 @@ mod vti;
 mod vtk;
 mod xml;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 pub use capture::{
@@ -151,6 +151,7 @@ pub use mobivis_data::Volume;
 pub use mobivis_data::texel::{RGB9E5_MAX, pack_f16, pack_rg11b10, pack_rgb9e5, unpack_rg11b10, unpack_rgb9e5};
 pub use mvol::{MVOL_FORMAT, MVOL_VERSION, MvolSource, is_mvol, read_mvol, vk_format, write_mvol};
 pub use png::{atomic_write, write_nrrd_f32, write_png};
+pub use source::with_memory_files;
 
 /// How to read a volume or an environment map.
 #[derive(Debug, Clone, PartialEq)]
@@ -240,7 +241,7 @@ impl Format {
     /// extension; then the first bytes of the file. `None` when nothing
     /// matches (or the file cannot be read).
     pub fn detect(path: &Path) -> Option<Format> {
-        if path.is_dir() {
+        if source::is_dir(path) {
             return Some(Format::DicomSeries);
         }
         let name = path.file_name()?.to_string_lossy().to_ascii_lowercase();
@@ -304,14 +305,14 @@ pub fn read_volume(path: &Path, opts: &ReadOptions) -> Result<Volume, IoError> {
     if let Some(raw) = &opts.raw {
         return raw::read(path, raw, opts);
     }
-    if !path.exists() {
+    if !source::exists(path) {
         return Err(IoError::not_found(path, "file not found"));
     }
     match Format::detect(path) {
         Some(Format::Nrrd) => nrrd::read(path, opts),
         Some(Format::Nifti) => nifti::read(path, opts),
         Some(Format::MetaImage) => metaimage::read(path, opts),
-        Some(Format::DicomSeries) if path.is_dir() => dicom::read_series(path, opts),
+        Some(Format::DicomSeries) if source::is_dir(path) => dicom::read_series(path, opts),
         Some(Format::DicomSeries) => dicom::read_file(path, opts),
         Some(Format::VtkLegacy) => vtk::read(path, opts),
         Some(Format::Vti) => vti::read(path, opts),
@@ -324,6 +325,114 @@ pub fn read_volume(path: &Path, opts: &ReadOptions) -> Result<Volume, IoError> {
             "unknown volume format (expected .nrrd/.nhdr, .nii(.gz), .mhd/.mha, .dcm or a DICOM folder, .vtk, .vti, or raw with its layout)",
         )),
     }
+}
+
+/// The files beside the volume file `path` that its header names — a
+/// detached NRRD header's data file, a MetaImage header's `ElementDataFile`
+/// — read from the header's bytes `head` (as written in it: relative to the
+/// header's folder); empty for self-contained files. What a page fetches
+/// beside a header before [`read_volume_files`].
+pub fn companion_files(path: &Path, head: &[u8]) -> Result<Vec<String>, IoError> {
+    let name = path.to_string_lossy().to_ascii_lowercase();
+    let one = |f: Option<String>| f.into_iter().collect();
+    if name.ends_with(".nhdr") || (name.ends_with(".nrrd") && head.starts_with(b"NRRD")) {
+        nrrd::data_file(path, head).map(one)
+    } else if name.ends_with(".mhd") || name.ends_with(".mha") {
+        metaimage::data_file(path, head).map(one)
+    } else {
+        Ok(vec![])
+    }
+}
+
+/// The files the volume at `path` is made of — a header and its data
+/// file, a DICOM folder's files, a baked volume's `manifest.json` and
+/// `texels.ktx2`, else the file itself — as paths beside or under `path`:
+/// what a server hands a page that renders the dataset itself.
+pub fn volume_files(path: &Path) -> Result<Vec<PathBuf>, IoError> {
+    if is_mvol(path) {
+        let dir = if path.file_name().is_some_and(|n| n == "manifest.json") {
+            path.parent().unwrap_or(Path::new(".")).to_path_buf()
+        } else {
+            path.to_path_buf()
+        };
+        return Ok(vec![dir.join("manifest.json"), dir.join("texels.ktx2")]);
+    }
+    if source::is_dir(path) {
+        let mut files = source::list_files(path)?;
+        files.retain(|f| {
+            let n = f.file_name().unwrap_or_default().to_string_lossy();
+            !n.starts_with('.') && !n.eq_ignore_ascii_case("DICOMDIR")
+        });
+        return Ok(files);
+    }
+    let head = source::read_prefix(path, 64 << 10)?;
+    let mut files = vec![path.to_path_buf()];
+    for c in companion_files(path, &head)? {
+        files.push(source::beside(path, &c));
+    }
+    Ok(files)
+}
+
+/// A volume read from files held in memory ([`read_volume_files`]).
+#[derive(Debug)]
+pub enum VolumeFiles {
+    /// A volume file (or header and data file, or DICOM series).
+    Volume(Volume),
+    /// A baked volume (`manifest.json` and `texels.ktx2`).
+    Baked(Box<mobivis_data::gpu_volume::VolumeAsset>, MvolSource),
+}
+
+/// Reads a volume from `files` — (name, bytes) pairs a page fetched or the
+/// user dropped; a browser has no file system — with the readers of
+/// [`read_volume`] and [`read_mvol`]: a baked volume where a
+/// `manifest.json` is among them (its `texels.ktx2` beside it), else a
+/// header (`.nhdr`, `.mhd`) with the data file it names, else one volume
+/// file, else the files as one DICOM folder. Names are relative paths
+/// (`..` and absolute names are refused). Returns the name of what was
+/// read and the volume.
+pub fn read_volume_files(files: Vec<(String, Vec<u8>)>, opts: &ReadOptions) -> Result<(String, VolumeFiles), IoError> {
+    if files.is_empty() {
+        return Err(IoError::invalid_argument(Path::new("(no file)"), "no files to read"));
+    }
+    let mut named = Vec::with_capacity(files.len());
+    for (name, bytes) in files {
+        let p = PathBuf::from(name.trim_start_matches("./"));
+        let escapes = p.components().any(|c| !matches!(c, std::path::Component::Normal(_)));
+        if name.is_empty() || escapes {
+            return Err(IoError::invalid_argument(&p, "file names must be relative paths without '..'"));
+        }
+        named.push((p, bytes));
+    }
+    let lower = |p: &Path| p.to_string_lossy().to_ascii_lowercase();
+    let pick =
+        |ends: &[&str]| named.iter().map(|(p, _)| p.clone()).find(|p| ends.iter().any(|e| lower(p).ends_with(e)));
+    let manifest = pick(&["manifest.json"]);
+    let header = pick(&[".nhdr", ".mhd"]);
+    let single = (named.len() == 1).then(|| named[0].0.clone());
+    // Several files and no header: one DICOM series, in a folder of its own.
+    let (named, main) = match (manifest, header, single) {
+        (Some(m), _, _) => (named, m),
+        (None, Some(h), _) | (None, None, Some(h)) => (named, h),
+        (None, None, None) => {
+            let dir = PathBuf::from("series");
+            let moved = named.into_iter().map(|(p, b)| (dir.join(p.file_name().unwrap_or_default()), b)).collect();
+            (moved, dir)
+        }
+    };
+    let name = main
+        .parent()
+        .filter(|_| main.file_name().is_some_and(|n| n == "manifest.json"))
+        .unwrap_or(&main)
+        .to_string_lossy()
+        .into_owned();
+    source::with_memory_files(named, || {
+        if main.file_name().is_some_and(|n| n == "manifest.json") {
+            let (asset, src) = read_mvol(&main)?;
+            Ok((name.clone(), VolumeFiles::Baked(Box::new(asset), src)))
+        } else {
+            read_volume(&main, opts).map(|v| (name.clone(), VolumeFiles::Volume(v)))
+        }
+    })
 }
 
 #[cfg(test)]

@@ -83,6 +83,18 @@ fn yes(v: Option<&str>) -> bool {
 }
 
 /// Reads a `.mhd` / `.mha` file.
+/// The data file a header names in `ElementDataFile` (as written), from
+/// the header's first bytes `head`; `None` for `LOCAL` (an `.mha`).
+pub(crate) fn data_file(path: &Path, head: &[u8]) -> Result<Option<String>, IoError> {
+    let (fields, _) = parse_header(path, &head[..head.len().min(MAX_HEADER as usize)])?;
+    Ok(fields
+        .iter()
+        .rev()
+        .find(|(f, _)| f == "elementdatafile")
+        .map(|(_, v)| v.trim().to_string())
+        .filter(|v| !v.eq_ignore_ascii_case("local")))
+}
+
 pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<Volume, IoError> {
     let head = read_prefix(path, MAX_HEADER)?;
     let (fields, header_len) = parse_header(path, &head)?;

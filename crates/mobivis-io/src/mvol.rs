@@ -250,7 +250,7 @@ pub fn write_mvol(path: &Path, asset: &VolumeAsset, source: &MvolSource) -> Resu
 pub fn is_mvol(path: &Path) -> bool {
     let dir = mvol_dir(path);
     dir.extension().is_some_and(|e| e.eq_ignore_ascii_case("mvol"))
-        || dir.join("manifest.json").is_file() && dir.join("texels.ktx2").exists()
+        || crate::source::is_file(&dir.join("manifest.json")) && crate::source::exists(&dir.join("texels.ktx2"))
 }
 
 fn mvol_dir(path: &Path) -> PathBuf {
@@ -266,7 +266,7 @@ fn mvol_dir(path: &Path) -> PathBuf {
 pub fn read_mvol(path: &Path) -> Result<(VolumeAsset, MvolSource), IoError> {
     let dir = mvol_dir(path);
     let mpath = dir.join("manifest.json");
-    if !dir.is_dir() {
+    if !crate::source::is_dir(&dir) {
         return Err(IoError::not_found(path, "no such baked volume (.mvol folder)"));
     }
     let text = crate::source::read_whole(&mpath, MAX_MANIFEST)?;

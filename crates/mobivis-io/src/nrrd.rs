@@ -193,6 +193,13 @@ fn axes(path: &Path, h: &Header) -> Result<Vec<Axis>, IoError> {
 }
 
 /// Reads a NRRD file (attached or detached header).
+/// The data file a detached header names (as written in it), from the
+/// header's first bytes `head`; `None` for an attached header.
+pub(crate) fn data_file(path: &Path, head: &[u8]) -> Result<Option<String>, IoError> {
+    let h = parse_header(path, &head[..head.len().min(MAX_HEADER as usize)])?;
+    Ok(h.get("data file").or(h.get("datafile")).map(|s| s.trim().to_string()))
+}
+
 pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<Volume, IoError> {
     let head = read_prefix(path, MAX_HEADER)?;
     let h = parse_header(path, &head)?;

@@ -20,10 +20,12 @@ fn tmp_path(path: &Path) -> PathBuf {
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), IoError> {
     let tmp = tmp_path(path);
     let result = (|| {
-        let mut f = std::fs::File::create(&tmp).map_err(|e| IoError::os(&tmp, "create", e))?;
-        f.write_all(bytes).map_err(|e| IoError::os(&tmp, "write", e))?;
-        f.sync_all().map_err(|e| IoError::os(&tmp, "write", e))?;
-        drop(f);
+        {
+            // Closed before the rename.
+            let mut f = std::fs::File::create(&tmp).map_err(|e| IoError::os(&tmp, "create", e))?;
+            f.write_all(bytes).map_err(|e| IoError::os(&tmp, "write", e))?;
+            f.sync_all().map_err(|e| IoError::os(&tmp, "write", e))?;
+        }
         std::fs::rename(&tmp, path).map_err(|e| IoError::os(path, "rename", e))
     })();
     if result.is_err() {

@@ -1,10 +1,18 @@
 //! Shared plumbing of the readers: bounded file reads, bounded
 //! decompression, small text-header helpers and the final `Volume` build.
+//!
+//! Every file a reader opens goes through here, so the same readers read
+//! files a page holds in memory (fetched or dropped: a browser has no file
+//! system): inside [`with_memory_files`] paths name those files only and
+//! the disk is never touched.
 
 use std::borrow::Cow;
+use std::cell::RefCell;
+use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{Read, Seek, SeekFrom};
+use std::io::{Cursor, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use glam::{DMat4, DVec3, DVec4, Vec3};
 use mobivis_data::{Volume, VoxelData};
@@ -12,18 +20,127 @@ use mobivis_data::{Volume, VoxelData};
 use crate::error::{IoError, group, quote};
 use crate::samples::Layout;
 
+/// Files held in memory, by normalized path ([`with_memory_files`]).
+type MemoryFiles = BTreeMap<PathBuf, Arc<[u8]>>;
+
+thread_local! {
+    static MEMORY: RefCell<Option<MemoryFiles>> = const { RefCell::new(None) };
+}
+
+/// Runs `f` with `files` (path, bytes) as the only files there are: every
+/// reader called inside reads them (a header's data file beside it, a
+/// DICOM folder's files under the folder's path) and never the disk.
+pub fn with_memory_files<T>(files: impl IntoIterator<Item = (PathBuf, Vec<u8>)>, f: impl FnOnce() -> T) -> T {
+    let map: MemoryFiles = files.into_iter().map(|(p, b)| (normalize(&p), Arc::from(b))).collect();
+    let previous = MEMORY.with(|m| m.replace(Some(map)));
+    let out = f();
+    MEMORY.with(|m| *m.borrow_mut() = previous);
+    out
+}
+
+/// `path` without `.` components and with `..` applied (memory paths only).
+fn normalize(path: &Path) -> PathBuf {
+    let mut out = PathBuf::new();
+    for c in path.components() {
+        match c {
+            std::path::Component::CurDir => {}
+            std::path::Component::ParentDir => {
+                out.pop();
+            }
+            other => out.push(other),
+        }
+    }
+    out
+}
+
+/// What `f` finds of the memory files, or `None` outside [`with_memory_files`].
+fn in_memory<T>(f: impl FnOnce(&MemoryFiles) -> T) -> Option<T> {
+    MEMORY.with(|m| m.borrow().as_ref().map(f))
+}
+
+/// An open file: on disk, or in memory.
+#[derive(Debug)]
+pub(crate) enum Handle {
+    /// A file on disk.
+    Disk(File),
+    /// One of the memory files.
+    Memory(Cursor<Arc<[u8]>>),
+}
+
+impl Read for Handle {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        match self {
+            Handle::Disk(f) => f.read(buf),
+            Handle::Memory(c) => c.read(buf),
+        }
+    }
+}
+
+impl Seek for Handle {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        match self {
+            Handle::Disk(f) => f.seek(pos),
+            Handle::Memory(c) => c.seek(pos),
+        }
+    }
+}
+
+fn open_handle(path: &Path) -> std::io::Result<Handle> {
+    match in_memory(|m| m.get(&normalize(path)).cloned()) {
+        Some(Some(bytes)) => Ok(Handle::Memory(Cursor::new(bytes))),
+        Some(None) => Err(std::io::ErrorKind::NotFound.into()),
+        None => File::open(path).map(Handle::Disk),
+    }
+}
+
+/// Whether `path` is a folder (in memory: whether files lie under it).
+pub(crate) fn is_dir(path: &Path) -> bool {
+    let p = normalize(path);
+    in_memory(|m| m.keys().any(|k| k.starts_with(&p) && *k != p)).unwrap_or_else(|| path.is_dir())
+}
+
+/// Whether `path` is a file or a folder.
+pub(crate) fn exists(path: &Path) -> bool {
+    let p = normalize(path);
+    in_memory(|m| m.keys().any(|k| k.starts_with(&p))).unwrap_or_else(|| path.exists())
+}
+
+/// Whether `path` is a file.
+pub(crate) fn is_file(path: &Path) -> bool {
+    in_memory(|m| m.contains_key(&normalize(path))).unwrap_or_else(|| path.is_file())
+}
+
+/// The files directly in folder `dir` (not sub-folders), sorted.
+pub(crate) fn list_files(dir: &Path) -> Result<Vec<PathBuf>, IoError> {
+    let d = normalize(dir);
+    if let Some(files) =
+        in_memory(|m| m.keys().filter(|k| k.parent() == Some(d.as_path())).cloned().collect::<Vec<_>>())
+    {
+        return Ok(files);
+    }
+    let mut files = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(|e| IoError::os(dir, "read folder", e))? {
+        let e = e.map_err(|e| IoError::os(dir, "read folder", e))?;
+        if e.path().is_file() {
+            files.push(e.path());
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
 /// Opens `path` for reading (a missing file is [`IoError::NotFound`]).
-pub(crate) fn open(path: &Path) -> Result<File, IoError> {
-    File::open(path).map_err(|e| IoError::os(path, "open", e))
+pub(crate) fn open(path: &Path) -> Result<Handle, IoError> {
+    open_handle(path).map_err(|e| IoError::os(path, "open", e))
 }
 
 /// Opens the data file a header names; errors that are the header's fault
 /// (missing file, impossible name) are reported on the header.
-pub(crate) fn open_data(header: &Path, data: &Path) -> Result<File, IoError> {
-    if data.is_dir() {
+pub(crate) fn open_data(header: &Path, data: &Path) -> Result<Handle, IoError> {
+    if is_dir(data) {
         return Err(IoError::malformed(header, format!("data file {} is a folder", data.display())));
     }
-    File::open(data).map_err(|e| match e.kind() {
+    open_handle(data).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound => IoError::not_found(header, format!("data file {} not found", data.display())),
         std::io::ErrorKind::InvalidInput | std::io::ErrorKind::InvalidFilename => IoError::malformed(
             header,
@@ -34,8 +151,11 @@ pub(crate) fn open_data(header: &Path, data: &Path) -> Result<File, IoError> {
 }
 
 /// Length of the file at `path`.
-pub(crate) fn file_len(path: &Path, file: &File) -> Result<u64, IoError> {
-    Ok(file.metadata().map_err(|e| IoError::os(path, "read", e))?.len())
+pub(crate) fn file_len(path: &Path, file: &Handle) -> Result<u64, IoError> {
+    match file {
+        Handle::Disk(f) => Ok(f.metadata().map_err(|e| IoError::os(path, "read", e))?.len()),
+        Handle::Memory(c) => Ok(c.get_ref().len() as u64),
+    }
 }
 
 /// Up to `max` bytes from the start of `path` (headers).

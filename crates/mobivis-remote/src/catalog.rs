@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 /// The longest dataset name.
-pub const MAX_NAME: usize = 64;
+pub const MAX_NAME: usize = mobivis_data::message::MAX_NAME;
 /// The most datasets a catalog lists (a folder with more is cut, in path order).
 pub const MAX_DATASETS: usize = 4096;
 /// How deep below `--data` the scan looks.
@@ -129,12 +129,11 @@ fn sanitize(stem: &str) -> String {
 
 /// Checks that `name` is a dataset name, not a path.
 pub fn check_name(name: &str) -> Result<(), CatalogError> {
-    let ok = !name.is_empty()
-        && name.len() <= MAX_NAME
-        && name.bytes().all(|c| c.is_ascii_alphanumeric() || b"._-".contains(&c))
-        && !name.starts_with('.')
-        && !name.contains("..");
-    if ok { Ok(()) } else { Err(CatalogError::BadName(name.chars().take(80).collect())) }
+    if mobivis_data::message::valid_dataset_name(name) {
+        Ok(())
+    } else {
+        Err(CatalogError::BadName(name.chars().take(80).collect()))
+    }
 }
 
 impl Catalog {

@@ -6,8 +6,10 @@
 //!
 //! - [`server`]: HTTP + WebSocket (axum) on a tokio runtime; one render
 //!   thread owns the GPU and serves the sessions round-robin; the token on
-//!   every request, session cap, idle timeouts, `/metrics`; the browser
-//!   client of `web/` compiled in;
+//!   every request, session cap, idle timeouts, `/metrics`;
+//! - [`web`]: the browser client of `web/` compiled in, the local
+//!   renderer's wasm package (from `--web`) and the datasets' files the
+//!   page downloads to render on the device;
 //! - [`render`]: the GPU side — datasets loaded once and shared, each
 //!   session's view turned into ray-cast settings, the interaction quality
 //!   controller and progressive refinement, MPR slices;
@@ -22,8 +24,10 @@
 //! - [`encode`]: RGBA frames to JPEG; [`metrics`]: Prometheus text;
 //! - [`bench`]: the WebSocket clients of `mobivis bench remote`.
 //!
-//! Contract: nothing outside `--data` is read, no path reaches a client,
-//! and only the render thread touches the GPU.
+//! Contract: nothing outside `--data` (and the `--web` build) is read or
+//! sent; a client sees dataset names and, for local rendering, file names
+//! relative to a dataset — never a server path; only the render thread
+//! touches the GPU.
 
 pub mod auth;
 pub mod bench;
@@ -34,3 +38,4 @@ pub mod protocol;
 pub mod render;
 pub mod server;
 pub mod session;
+pub mod web;

@@ -2,7 +2,8 @@
 //! render thread that owns the [`Gpu`] and serves every session in turn.
 //!
 //! - `GET /?token=T` — the browser client (`web/`: plain HTML, CSS, JS;
-//!   nothing from a CDN); `/app.js`, `/app.css` — its code.
+//!   nothing from a CDN), its local renderer's package and the datasets'
+//!   files for its local mode ([`crate::web`]).
 //! - `GET /ws?token=T` — the session's WebSocket (or the token in an
 //!   `Authorization: Bearer T` header); the protocol is in
 //!   `docs/remote-protocol.md`.
@@ -41,17 +42,10 @@ use crate::auth::Token;
 use crate::catalog::Catalog;
 use crate::catalog::Kind;
 use crate::metrics::Metrics;
-use crate::protocol::{DatasetInfo, MAX_MESSAGE_BYTES, PROTOCOL_VERSION, ServerMessage};
-use crate::render::{LoadedMesh, LoadedVolume, RenderError, SessionRender, mpr_slice, sky_environment};
+use crate::protocol::{DatasetInfo, DatasetMessage, MAX_MESSAGE_BYTES, PROTOCOL_VERSION, ServerMessage};
+use crate::render::{LoadedMesh, LoadedVolume, RenderError, SessionRender, load_volume, sky_environment};
 use crate::session::{Session, SessionError, TfChoice, View};
 use mobivis_render::scene::SceneEnvironment;
-
-/// The browser client's page.
-const INDEX_HTML: &str = include_str!("../web/index.html");
-/// The browser client's code.
-const APP_JS: &str = include_str!("../web/app.js");
-/// The browser client's style.
-const APP_CSS: &str = include_str!("../web/app.css");
 
 /// WebSocket messages over this many bytes close the connection (code
 /// 1009); between [`MAX_MESSAGE_BYTES`] and this they get a `too-large`
@@ -76,6 +70,12 @@ pub struct ServerConfig {
     /// The dataset a session shows first (a catalog name); `None`: the
     /// catalog's first volume.
     pub default_dataset: Option<String>,
+    /// The static viewer `web/build.sh` wrote (its `pkg/` is the local
+    /// renderer the page loads); `None`: the page renders remotely only.
+    pub web: Option<PathBuf>,
+    /// Whether the page may download a dataset's files to render it on the
+    /// device (local mode); `false` keeps the voxels on the server.
+    pub share_data: bool,
 }
 
 impl Default for ServerConfig {
@@ -88,6 +88,8 @@ impl Default for ServerConfig {
             idle_timeout: Duration::from_secs(15 * 60),
             max_volume_bytes: 4 << 30,
             default_dataset: None,
+            web: None,
+            share_data: true,
         }
     }
 }
@@ -136,18 +138,18 @@ struct HubState {
     shutdown: bool,
 }
 
-struct Shared {
+pub(crate) struct Shared {
     state: Mutex<HubState>,
     wake: Condvar,
     metrics: Metrics,
-    catalog: Catalog,
-    token: Token,
-    config: ServerConfig,
+    pub(crate) catalog: Catalog,
+    pub(crate) token: Token,
+    pub(crate) config: ServerConfig,
 }
 
 impl Shared {
     /// The dataset sessions show first.
-    fn default_dataset(&self) -> Option<&str> {
+    pub(crate) fn default_dataset(&self) -> Option<&str> {
         self.config.default_dataset.as_deref().or(self.catalog.default_volume().map(|d| d.name.as_str()))
     }
 
@@ -194,6 +196,11 @@ impl RunningServer {
     /// The URL to open: `http://ADDR/?token=TOKEN`.
     pub fn url(&self) -> String {
         format!("http://{}/?token={}", self.addr, self.token.as_str())
+    }
+
+    /// The static viewer the page's local renderer comes from, if any.
+    pub fn web_folder(&self) -> Option<&std::path::Path> {
+        self.shared.config.web.as_deref()
     }
 
     /// The Prometheus text of its metrics now.
@@ -345,11 +352,7 @@ pub fn start(config: ServerConfig) -> Result<RunningServer, ServerError> {
 }
 
 fn router(shared: Arc<Shared>) -> Router {
-    Router::new()
-        .route("/", get(index))
-        .route("/index.html", get(index))
-        .route("/app.js", get(|| async { asset("text/javascript; charset=utf-8", APP_JS) }))
-        .route("/app.css", get(|| async { asset("text/css; charset=utf-8", APP_CSS) }))
+    crate::web::routes(Router::new())
         .route("/api/datasets", get(datasets))
         .route("/metrics", get(metrics))
         .route("/ws", get(ws_upgrade))
@@ -383,20 +386,11 @@ async fn guard(State(sh): State<Arc<Shared>>, req: Request, next: Next) -> Respo
     h.insert(
         header::CONTENT_SECURITY_POLICY,
         HeaderValue::from_static(
-            "default-src 'self'; img-src 'self' blob: data:; connect-src 'self' ws: wss:; frame-ancestors 'none'",
+            "default-src 'self'; script-src 'self' 'wasm-unsafe-eval'; img-src 'self' blob: data:; \
+             connect-src 'self' ws: wss:; frame-ancestors 'none'",
         ),
     );
     res
-}
-
-fn asset(kind: &'static str, body: &'static str) -> Response {
-    ([(header::CONTENT_TYPE, kind)], body).into_response()
-}
-
-async fn index(State(sh): State<Arc<Shared>>) -> Response {
-    // The token is URL-safe by construction (hex, or checked by Token::new).
-    let page = INDEX_HTML.replace("{{TOKEN}}", sh.token.as_str());
-    ([(header::CONTENT_TYPE, "text/html; charset=utf-8")], page).into_response()
 }
 
 fn dataset_infos(c: &Catalog) -> Vec<DatasetInfo> {
@@ -726,61 +720,42 @@ fn load(sh: &Shared, gpu: &Gpu, caches: &mut Caches, name: &str) -> Result<Shown
         caches.meshes.insert(name.to_string(), Arc::downgrade(&l));
         return Ok(Shown::Mesh(l));
     }
-    let l = Arc::new(LoadedVolume::load(gpu, d, max).map_err(fail)?);
+    let l = Arc::new(load_volume(gpu, d, max).map_err(fail)?);
     caches.volumes.insert(name.to_string(), Arc::downgrade(&l));
     Ok(Shown::Volume(l))
 }
 
 /// The transfer function of `choice` for `l` in the TF file format.
 fn tf_value(l: &LoadedVolume, choice: &TfChoice) -> serde_json::Value {
-    l.transfer_function(choice).ok().and_then(|t| serde_json::to_value(t).ok()).unwrap_or_default()
+    l.facts.transfer_function(choice).ok().and_then(|t| serde_json::to_value(t).ok()).unwrap_or_default()
 }
 
 fn send_dataset(sh: &Shared, id: u64, shown: &Shown, view: &View) {
-    let l = match shown {
-        Shown::Volume(l) => l,
-        Shown::Mesh(m) => {
-            let m = ServerMessage::Dataset {
-                name: m.name.clone(),
-                kind: "mesh".into(),
-                triangles: Some(m.renderer.triangles),
-                dims: [0; 3],
-                spacing: [0.0; 3],
-                range: [0.0; 2],
-                histogram: vec![],
-                tf: serde_json::Value::Null,
-                window: [0.0; 2],
-                iso: 0.0,
-                ct: false,
-                path: "mesh: physically based shading, the procedural sky and a sun".into(),
-            };
-            sh.send_json(id, &m);
-            return;
+    let m = match shown {
+        Shown::Volume(l) => {
+            DatasetMessage::volume(&l.name, &l.facts, l.volume.spacing(), &l.histogram, view, &l.texture.choice)
         }
+        Shown::Mesh(m) => DatasetMessage {
+            name: m.name.clone(),
+            kind: "mesh".into(),
+            triangles: Some(m.renderer.triangles),
+            dims: [0; 3],
+            spacing: [0.0; 3],
+            range: [0.0; 2],
+            histogram: vec![],
+            tf: serde_json::Value::Null,
+            window: [0.0; 2],
+            iso: 0.0,
+            ct: false,
+            path: "mesh: physically based shading, the procedural sky and a sun".into(),
+        },
     };
-    let v = &l.volume;
-    let (lo, hi) = v.range();
-    let window = l.window(view);
-    let m = ServerMessage::Dataset {
-        name: l.name.clone(),
-        kind: "volume".into(),
-        triangles: None,
-        dims: v.dims(),
-        spacing: v.spacing().to_array(),
-        range: [lo, hi],
-        histogram: l.histogram.clone(),
-        tf: tf_value(l, &view.tf),
-        window: [window.0, window.1],
-        iso: view.iso.unwrap_or(l.default_iso),
-        ct: v.looks_like_ct(),
-        path: l.texture.choice.clone(),
-    };
-    sh.send_json(id, &m);
+    sh.send_json(id, &ServerMessage::Dataset(m));
 }
 
 fn send_slice(sh: &Shared, id: u64, l: &LoadedVolume, req: &crate::session::SliceRequest) {
-    let window = req.window.unwrap_or_else(|| l.window(&View::default()));
-    let s = mpr_slice(&l.volume, req, window);
+    let window = req.window.unwrap_or(l.facts.default_window());
+    let s = mobivis_data::slices::axis_slice(&l.volume, req, window);
     // Slices are small and grey: high quality costs little.
     match crate::encode::jpeg(&s.rgba, s.width, s.height, 90) {
         Ok(jpeg) => {

@@ -22,7 +22,9 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-use mobivis_data::{Orbit, RenderMode, TransferFunction};
+pub use mobivis_data::view::{SliceRequest, TfChoice, View};
+
+use mobivis_data::message::Applied;
 
 use crate::protocol::{ClientMessage, Input, ProtocolError};
 
@@ -40,81 +42,6 @@ pub const INTERACTIVE_QUALITY: u8 = 70;
 pub const STILL_QUALITY: u8 = 92;
 /// The lowest JPEG quality a slow link brings interactive frames to.
 pub const MIN_QUALITY: u8 = 30;
-
-/// What the inputs have set.
-#[derive(Debug, Clone, PartialEq)]
-pub struct View {
-    /// Orbit camera.
-    pub orbit: Orbit,
-    /// View-centre shift, fractions of the view.
-    pub pan: [f32; 2],
-    /// Rendering mode.
-    pub mode: RenderMode,
-    /// Transfer function: a preset's name or a function.
-    pub tf: TfChoice,
-    /// Grey window of the projections, if set.
-    pub window: Option<(f32, f32)>,
-    /// Iso value, if set.
-    pub iso: Option<f32>,
-    /// Clip planes (voxel coordinates, as the protocol sends them).
-    pub planes: Vec<[f32; 6]>,
-    /// Crop box (voxel coordinates).
-    pub crop: Option<[f32; 6]>,
-    /// The dataset asked for (a catalog name), if any.
-    pub dataset: Option<String>,
-    /// Largest frame, pixels.
-    pub size: (u32, u32),
-    /// Interactive frame-time target, ms.
-    pub target_ms: f32,
-    /// JPEG quality cap.
-    pub jpeg_cap: u8,
-    /// A gesture is under way.
-    pub interacting: bool,
-}
-
-/// An MPR slice asked for.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SliceRequest {
-    /// Voxel axis 0, 1, 2.
-    pub axis: usize,
-    /// 0…1 along it.
-    pub position: f32,
-    /// Grey window, voxel values.
-    pub window: Option<(f32, f32)>,
-    /// Longest side, pixels.
-    pub size: u32,
-}
-
-/// The transfer function asked for.
-#[derive(Debug, Clone, PartialEq)]
-pub enum TfChoice {
-    /// The dataset's default: `ct-bone` for CT, `mr-default` otherwise.
-    Auto,
-    /// A built-in preset.
-    Preset(String),
-    /// A function sent by the client.
-    Custom(Box<TransferFunction>),
-}
-
-impl Default for View {
-    fn default() -> Self {
-        View {
-            orbit: Orbit { azimuth_deg: 30.0, elevation_deg: 15.0, distance: 1.0 },
-            pan: [0.0; 2],
-            mode: RenderMode::Composite,
-            tf: TfChoice::Auto,
-            window: None,
-            iso: None,
-            planes: vec![],
-            crop: None,
-            dataset: None,
-            size: (1280, 720),
-            target_ms: 50.0,
-            jpeg_cap: 100,
-            interacting: false,
-        }
-    }
-}
 
 /// Why a message changed nothing.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -248,42 +175,14 @@ impl Session {
         if let Input::Ack { frame } = m.input {
             return self.ack(frame, now);
         }
-        m.input.check()?;
-        let v = &mut self.view;
-        match m.input {
-            Input::Camera { azimuth, elevation, distance, pan } => {
-                v.orbit = Orbit { azimuth_deg: azimuth.rem_euclid(360.0), elevation_deg: elevation, distance };
-                v.pan = pan;
-            }
-            Input::Mode { mode } => v.mode = mode.parse().map_err(ProtocolError::OutOfRange)?,
-            Input::Preset { name } => v.tf = TfChoice::Preset(name),
-            Input::Tf { tf } => v.tf = TfChoice::Custom(tf),
-            Input::Window { lo, hi } => v.window = Some((lo, hi)),
-            Input::Iso { value } => v.iso = Some(value),
-            Input::Clip { planes, crop } => {
-                v.planes = planes;
-                v.crop = crop;
-            }
-            Input::Dataset { name } => {
-                // Clip planes, window and iso are in the old dataset's units.
-                if v.dataset.as_deref() != Some(name.as_str()) {
-                    (v.planes, v.crop, v.window, v.iso) = (vec![], None, None, None);
-                }
-                v.dataset = Some(name);
-            }
-            Input::Quality { width, height, target_ms, jpeg_quality } => {
-                v.size = (width, height);
-                v.target_ms = target_ms;
-                v.jpeg_cap = jpeg_quality.unwrap_or(100);
-            }
-            Input::Interact { active } => v.interacting = active,
-            Input::Slice { axis, position, window, size } => {
-                let axis = ["x", "y", "z"].iter().position(|a| *a == axis).unwrap_or(2);
-                self.slice = Some(SliceRequest { axis, position, window: window.map(|[l, h]| (l, h)), size });
-                // A slice is not a change of the 3D view.
+        match self.view.apply(m.input)? {
+            Applied::View => {}
+            // A slice is not a change of the 3D view.
+            Applied::Slice(req) => {
+                self.slice = Some(req);
                 return Ok(());
             }
-            Input::Ack { .. } => unreachable!("handled above"),
+            Applied::Ack(frame) => return self.ack(frame, now),
         }
         if let Some(seq) = m.seq {
             self.pending.push((seq, now));
@@ -431,14 +330,14 @@ mod tests {
         s.apply(msg(r#"{"type":"clip","planes":[[1,2,3,0,0,1]]}"#), t0).unwrap();
         s.apply(msg(r#"{"type":"quality","width":640,"height":360,"target_ms":30,"jpeg_quality":50}"#), t0).unwrap();
         let v = &s.view;
-        assert_eq!(v.orbit, Orbit { azimuth_deg: 330.0, elevation_deg: 20.0, distance: 0.5 });
-        assert_eq!((v.pan, v.mode, v.window), ([0.1, 0.2], RenderMode::Mip, Some((0.0, 100.0))));
+        assert_eq!(v.orbit, Some(mobivis_data::Orbit { azimuth_deg: 330.0, elevation_deg: 20.0, distance: 0.5 }));
+        assert_eq!((v.pan, v.mode, v.window), ([0.1, 0.2], mobivis_data::RenderMode::Mip, Some((0.0, 100.0))));
         assert_eq!((v.planes.len(), v.size, v.target_ms, v.jpeg_cap), (1, (640, 360), 30.0, 50));
         // Another dataset: the values in the old one's units are reset.
         s.apply(msg(r#"{"type":"dataset","name":"ct"}"#), t0).unwrap();
         let v = &s.view;
         assert_eq!(v.dataset.as_deref(), Some("ct"));
-        assert_eq!((v.planes.len(), v.window, v.mode), (0, None, RenderMode::Mip));
+        assert_eq!((v.planes.len(), v.window, v.mode), (0, None, mobivis_data::RenderMode::Mip));
         assert!(s.dirty);
         // A refused message changes nothing.
         let before = s.view.clone();

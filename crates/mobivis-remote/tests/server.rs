@@ -218,11 +218,11 @@ async fn the_converged_frame_matches_the_cpu_reference() {
     let vol = phantom();
     let view = View {
         size: (96, 72),
-        orbit: mobivis_data::Orbit { azimuth_deg: 40.0, elevation_deg: 20.0, distance: 0.9 },
+        orbit: Some(mobivis_data::Orbit { azimuth_deg: 40.0, elevation_deg: 20.0, distance: 0.9 }),
         ..View::default()
     };
-    let iso = vol.otsu_threshold();
-    let mut s = mobivis_remote::render::settings(&vol, vol.extent(), vol.spacing(), iso, &view).unwrap();
+    let facts = mobivis_data::view::VolumeFacts::of(&vol);
+    let mut s = view.settings(&facts, &mobivis_data::view::Geometry::of(&vol)).unwrap();
     s.step /= 4.0;
     s.step_voxels /= 4.0;
     let reference: Vec<u8> =
@@ -348,7 +348,7 @@ async fn an_mpr_slice_comes_back_as_a_grey_jpeg() {
     // Against the slice computed here from the same voxels.
     let vol = phantom();
     let req = mobivis_remote::session::SliceRequest { axis: 2, position: 0.5, window: None, size: 96 };
-    let want = mobivis_remote::render::mpr_slice(&vol, &req, vol.range());
+    let want = mobivis_data::slices::axis_slice(&vol, &req, vol.range());
     let want: Vec<u8> = want.rgba.chunks(4).map(|p| p[0]).collect();
     let db = psnr(got.as_raw(), &want);
     assert!(db > 35.0, "{db:.1} dB");
@@ -387,7 +387,7 @@ async fn a_mesh_streams_like_the_scene_renderer_draws_it() {
     let mesh = mobivis_remote::render::LoadedMesh::load(&gpu, &d, &env, 1 << 30).unwrap();
     let view = View {
         size: (96, 72),
-        orbit: mobivis_data::Orbit { azimuth_deg: 35.0, elevation_deg: 25.0, distance: 1.0 },
+        orbit: Some(mobivis_data::Orbit { azimuth_deg: 35.0, elevation_deg: 25.0, distance: 1.0 }),
         ..View::default()
     };
     let mut sr = mobivis_remote::render::SessionRender::default();

@@ -8,6 +8,15 @@
 //!    depth (a [`crate::volume::BackdropTexture`]), jumping empty bricks;
 //!
 //! then a timestamp resolve and, when asked, the readback of the target.
+//!
+//! Passes only record into the caller's encoder and draw into the caller's
+//! [`TargetView`](mobivis_gpu::TargetView) (any format: pipelines are made
+//! per format), so a host program or a page drives them with its own device
+//! and frame loop. Submitting, waiting and timing live in one native driver
+//! here ([`render_volume_frame`], [`submit_frame`]); a page submits itself
+//! and times with `onSubmittedWorkDone`. Statistics that cost CPU work —
+//! the samples a frame takes, [`count_samples`] — are computed on request,
+//! never per frame.
 //! Under the quality controller ([`crate::volume::ProgressiveRenderer`]) a
 //! second pass follows:
 //!
@@ -39,13 +48,12 @@
 //! Later issues add passes here (empty-space skipping, upsampling, SSAO,
 //! shadows) in the order they run.
 
-use std::time::Instant;
-
 use mobivis_data::RaycastSettings;
 use mobivis_data::raycast::{intersect_box, sample_count};
-use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, PassTime, wgpu};
+use mobivis_gpu::{FrameEncoder, Gpu, GpuError, OffscreenTarget, PassTime};
+use web_time::Instant;
 
-use crate::volume::{VolumeRaycaster, VolumeTexture};
+use crate::volume::{BackdropTexture, ShadowTexture, SkipTexture, TransferTables, VolumeRaycaster, VolumeTexture};
 
 /// What a frame cost.
 #[derive(Debug, Clone)]
@@ -54,9 +62,10 @@ pub struct FrameStats {
     pub passes: Vec<PassTime>,
     /// Wall-clock milliseconds from submit to the GPU being idle.
     pub wall_ms: f64,
-    /// Samples the rays take before early termination (exact for
-    /// projections, an upper bound for composite).
-    pub samples: u64,
+    /// Samples or fragments the frame took, where they cost nothing to
+    /// count (the slice renderers); the ray caster leaves it `None`:
+    /// [`count_samples`] computes its count on request.
+    pub samples: Option<u64>,
 }
 
 impl FrameStats {
@@ -74,8 +83,7 @@ pub const EXACT_SAMPLE_COUNT_PIXELS: u64 = 256 * 256;
 /// early termination (computed on the CPU from the same ray setup): exact
 /// up to [`EXACT_SAMPLE_COUNT_PIXELS`] pixels, above that scaled up from an
 /// even grid of rays (every `k`-th pixel per side) — the count is a
-/// statistic, and tracing a 1280×720 frame's rays on the CPU cost a server
-/// more per frame than the GPU's render did.
+/// statistic, asked for by benches and the CLI, never computed per frame.
 pub fn count_samples(extent: glam::Vec3, s: &RaycastSettings) -> u64 {
     let pixels = s.width as u64 * s.height as u64;
     let k = ((pixels as f64 / EXACT_SAMPLE_COUNT_PIXELS as f64).sqrt().ceil() as u32).max(1);
@@ -100,89 +108,55 @@ pub fn count_samples(extent: glam::Vec3, s: &RaycastSettings) -> u64 {
     if k == 1 { total } else { (total as f64 * pixels as f64 / rays.max(1) as f64).round() as u64 }
 }
 
-/// Renders one volume frame into `target` and waits for it; returns its cost.
-/// `lut` is the transfer-function table ([`VolumeRaycaster::lut_table`]).
-pub fn render_volume_frame(
-    gpu: &Gpu,
-    caster: &VolumeRaycaster,
-    vol: &VolumeTexture,
-    lut: &crate::volume::TransferTables,
-    settings: &RaycastSettings,
-    target: &OffscreenTarget,
-) -> Result<FrameStats, GpuError> {
-    render_volume_frame_skipping(gpu, caster, vol, lut, settings, None, target)
-}
-
-/// [`render_volume_frame`] with empty-space skipping over `skip`. The
-/// stats' `samples` stay the count without skipping (the GPU does not
-/// count); `mobivis_bake::raycast::render_skipping` counts the samples the
-/// rays take.
-pub fn render_volume_frame_skipping(
-    gpu: &Gpu,
-    caster: &VolumeRaycaster,
-    vol: &VolumeTexture,
-    lut: &crate::volume::TransferTables,
-    settings: &RaycastSettings,
-    skip: Option<&crate::volume::SkipTexture>,
-    target: &OffscreenTarget,
-) -> Result<FrameStats, GpuError> {
-    render_volume_frame_with(
-        gpu,
-        caster,
-        &VolumeInputs { vol, lut, skip, backdrop: None, shadow: None },
-        settings,
-        target,
-    )
-}
-
 /// What a volume frame reads besides its settings.
 #[derive(Debug, Clone, Copy)]
 pub struct VolumeInputs<'a> {
     /// The volume.
     pub vol: &'a VolumeTexture,
     /// Its transfer-function table ([`VolumeRaycaster::lut_table`]).
-    pub lut: &'a crate::volume::TransferTables,
+    pub lut: &'a TransferTables,
     /// Empty-space skipping, where on.
-    pub skip: Option<&'a crate::volume::SkipTexture>,
+    pub skip: Option<&'a SkipTexture>,
     /// Opaque geometry to composite with, where there is some.
-    pub backdrop: Option<&'a crate::volume::BackdropTexture>,
+    pub backdrop: Option<&'a BackdropTexture>,
     /// Volume shadows, where on.
-    pub shadow: Option<&'a crate::volume::ShadowTexture>,
+    pub shadow: Option<&'a ShadowTexture>,
 }
 
-/// [`render_volume_frame_skipping`] with every input of [`VolumeInputs`].
-pub fn render_volume_frame_with(
+impl<'a> VolumeInputs<'a> {
+    /// The volume and its tables, nothing else.
+    pub fn new(vol: &'a VolumeTexture, lut: &'a TransferTables) -> Self {
+        VolumeInputs { vol, lut, skip: None, backdrop: None, shadow: None }
+    }
+}
+
+/// Renders one volume frame of every input of `inputs` into `target` and
+/// waits for it (the native driver); returns its cost.
+pub fn render_volume_frame(
     gpu: &Gpu,
     caster: &VolumeRaycaster,
     inputs: &VolumeInputs<'_>,
     settings: &RaycastSettings,
     target: &OffscreenTarget,
 ) -> Result<FrameStats, GpuError> {
-    let vol = inputs.vol;
-    let bind = caster.bind_inputs(gpu, inputs, settings)?;
-    let mut timer = GpuTimer::new(gpu, 1);
-    let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("volume frame") });
-    caster.record(&mut enc, target, vol, &bind, &mut timer)?;
-    submit_volume_frame(gpu, enc, timer, "volume frame", vol.extent, settings)
+    let mut frame = None;
+    caster.prepare(gpu, &mut frame, inputs, settings, target.format)?;
+    let frame = frame.ok_or_else(|| GpuError::Unsupported("the ray caster prepared no frame".into()))?;
+    let mut enc = FrameEncoder::new(gpu, "volume frame", 1);
+    caster.record(&mut enc, target.target(), inputs.vol, &frame)?;
+    submit_frame(gpu, enc, "volume frame")
 }
 
-/// Resolves `timer`, submits `enc`, waits for the GPU and returns the
-/// frame's cost: its passes' times, the wall time from submit to idle, and
-/// the samples of `settings` through a box of `extent`.
-pub(crate) fn submit_volume_frame(
-    gpu: &Gpu,
-    mut enc: wgpu::CommandEncoder,
-    mut timer: GpuTimer,
-    context: &str,
-    extent: glam::Vec3,
-    settings: &RaycastSettings,
-) -> Result<FrameStats, GpuError> {
-    timer.resolve(&mut enc);
+/// The native driver: submits the frame `enc` recorded, waits for the GPU
+/// and returns its cost (its passes' times and the wall time from submit to
+/// idle).
+pub fn submit_frame(gpu: &Gpu, enc: FrameEncoder, context: &str) -> Result<FrameStats, GpuError> {
+    let (commands, mut timer) = enc.finish();
     let start = Instant::now();
-    gpu.queue.submit([enc.finish()]);
+    gpu.queue.submit([commands]);
     gpu.wait()?;
     let wall_ms = start.elapsed().as_secs_f64() * 1e3;
     gpu.check(context)?;
     let passes = timer.read(gpu)?;
-    Ok(FrameStats { passes, wall_ms, samples: count_samples(extent, settings) })
+    Ok(FrameStats { passes, wall_ms, samples: None })
 }

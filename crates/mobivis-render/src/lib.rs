@@ -21,9 +21,7 @@ mod fullscreen;
 pub mod scene;
 pub mod volume;
 
-pub use frame::{
-    FrameStats, VolumeInputs, render_volume_frame, render_volume_frame_skipping, render_volume_frame_with,
-};
+pub use frame::{FrameStats, VolumeInputs, count_samples, render_volume_frame, submit_frame};
 pub use volume::{VolumeRaycaster, VolumeTexture};
 
 /// Parses and validates a WGSL module with naga (every flag, no optional

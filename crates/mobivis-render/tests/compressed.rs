@@ -35,7 +35,7 @@ fn formats(gpu: &Gpu) -> Vec<(VolumeCodec, VolumePath)> {
 fn frame(gpu: &Gpu, caster: &VolumeRaycaster, tex: &VolumeTexture, s: &RaycastSettings) -> Vec<u8> {
     let lut = caster.lut_table(gpu, tex, s).unwrap();
     let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
-    render_volume_frame(gpu, caster, tex, &lut, s, &target).unwrap();
+    render_volume_frame(gpu, caster, &mobivis_render::VolumeInputs::new(tex, &lut), s, &target).unwrap();
     target.read(gpu).unwrap()
 }
 

@@ -31,7 +31,7 @@ fn render(gpu: &Gpu, caster: &VolumeRaycaster, vol: &Volume, s: &RaycastSettings
     let tex = VolumeTexture::upload_path(gpu, vol, path).unwrap();
     let lut = caster.lut_table(gpu, &tex, s).unwrap();
     let target = OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
-    render_volume_frame(gpu, caster, &tex, &lut, s, &target).unwrap();
+    render_volume_frame(gpu, caster, &mobivis_render::VolumeInputs::new(&tex, &lut), s, &target).unwrap();
     target.read(gpu).unwrap()
 }
 

@@ -386,7 +386,7 @@ fn measure(
             if let Some(g) = stats.gpu_ms() {
                 gpu_ms.push(g);
             }
-            samples += stats.samples;
+            samples += stats.samples.unwrap_or(0);
         }
     }
     wall.sort_by(f64::total_cmp);

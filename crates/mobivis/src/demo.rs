@@ -65,7 +65,7 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
                 format!("{}x{}", p.settings.width, p.settings.height),
                 gpu_ms,
                 stats.wall_ms,
-                stats.samples as f64,
+                stats.samples.unwrap_or(0) as f64,
                 file.display()
             );
         }

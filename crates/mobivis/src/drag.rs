@@ -74,7 +74,7 @@ pub(crate) fn run(
         q.report(&plan, f.stats.wall_ms);
         ms.push(f.stats.wall_ms);
         scales.push(plan.scale as f64);
-        samples += f.stats.samples;
+        samples += f.stats.samples.unwrap_or(0);
     }
     let last_interactive = pr.output.read(gpu)?;
     // Release: refinement passes until converged.

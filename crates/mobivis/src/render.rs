@@ -13,7 +13,7 @@ use mobivis_render::frame::FrameStats;
 use mobivis_render::volume::VolumePath;
 use mobivis_render::volume::{FrameInputs, ShadowTexture, brick_grid};
 use mobivis_render::volume::{ProgressiveRenderer, RefineFrame, SliceRenderer, SliceVolume};
-use mobivis_render::{VolumeRaycaster, VolumeTexture, render_volume_frame_with};
+use mobivis_render::{VolumeRaycaster, VolumeTexture, count_samples, render_volume_frame};
 
 use crate::errors::bad;
 use crate::view::{Geometry, ViewArgs, parse_list, prepare};
@@ -365,7 +365,10 @@ impl GpuVolume {
         Ok(match &self.kind {
             Kind::Ray(t) => {
                 let vi = inputs.for_volume(t);
-                render_volume_frame_with(gpu, &self.caster, &vi, s, target)?
+                let mut stats = render_volume_frame(gpu, &self.caster, &vi, s, target)?;
+                // The CLI prints the samples: counted here, on request.
+                stats.samples = Some(count_samples(t.extent, s));
+                stats
             }
             Kind::Slices(r, v) => {
                 if inputs.shadow.is_some() {
@@ -401,7 +404,10 @@ impl GpuVolume {
         match &self.kind {
             Kind::Ray(t) => {
                 let vi = inputs.for_volume(t);
-                Ok(pr.render(gpu, &self.caster, &vi, s, plan)?)
+                let mut f = pr.render(gpu, &self.caster, &vi, s, plan)?;
+                let at_plan = RaycastSettings { width: plan.width, height: plan.height, ..s.clone() };
+                f.stats.samples = Some(count_samples(t.extent, &at_plan));
+                Ok(f)
             }
             Kind::Slices(..) => {
                 Err(bad("adaptive and progressive frames need the ray caster (--path auto, 3d or mosaic)"))
@@ -466,7 +472,12 @@ pub(crate) fn format_stats(stats: &FrameStats) -> String {
             None => format!("{} (no GPU timestamps)", p.label),
         })
         .collect();
-    format!("{} (frame {:.2} ms wall), {:.3e} samples", passes.join(", "), stats.wall_ms, stats.samples as f64)
+    format!(
+        "{} (frame {:.2} ms wall), {:.3e} samples",
+        passes.join(", "),
+        stats.wall_ms,
+        stats.samples.unwrap_or(0) as f64
+    )
 }
 
 fn file_name(p: &Path) -> String {

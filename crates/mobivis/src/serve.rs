@@ -38,6 +38,14 @@ pub(crate) struct ServeArgs {
     /// Refuse datasets whose voxels need more than this many MiB.
     #[arg(long, default_value_t = 4096, value_name = "MB")]
     pub(crate) max_memory_mb: u64,
+    /// The static viewer `bash web/build.sh` wrote (index.html, its JS, pkg/ with the .wasm): the page then renders
+    /// on the device's own GPU (WebGPU or WebGL2) where it can, on this server where it cannot. Default: target/web
+    /// when it exists; without one the page renders remotely only.
+    #[arg(long, value_name = "DIR")]
+    pub(crate) web: Option<PathBuf>,
+    /// Never send a dataset's files to the page (no local rendering): the voxels stay on this server.
+    #[arg(long)]
+    pub(crate) remote_only: bool,
 }
 
 impl ServeArgs {
@@ -65,6 +73,16 @@ impl ServeArgs {
         if !data.is_dir() {
             return Err(bad(format!("{}: --data must be a folder", data.display())));
         }
+        let web = match &self.web {
+            Some(w) if !w.join("pkg").join("mobivis_web_bg.wasm").is_file() => {
+                return Err(bad(format!(
+                    "{}: --web must be a folder `bash web/build.sh` wrote (no pkg/mobivis_web_bg.wasm in it)",
+                    w.display()
+                )));
+            }
+            Some(w) => Some(w.clone()),
+            None => Some(PathBuf::from("target/web")).filter(|w| w.join("pkg").join("mobivis_web_bg.wasm").is_file()),
+        };
         Ok(ServerConfig {
             data,
             bind,
@@ -73,6 +91,8 @@ impl ServeArgs {
             idle_timeout: Duration::from_secs(self.idle_timeout),
             max_volume_bytes: self.max_memory_mb.saturating_mul(1 << 20),
             default_dataset: self.dataset.clone(),
+            web: if self.remote_only { None } else { web },
+            share_data: !self.remote_only,
         })
     }
 }
@@ -88,6 +108,17 @@ pub(crate) fn run(a: &ServeArgs) -> Result<()> {
         e => anyhow::Error::new(e),
     })?;
     println!("serving {} on {}", data.display(), server.addr);
+    match (&a.web, server.web_folder()) {
+        _ if a.remote_only => println!("remote rendering only (--remote-only): the data stays on this server"),
+        (_, Some(w)) => println!(
+            "local rendering: the page renders on the device's GPU (WebGPU or WebGL2) where it can, from {}",
+            w.display()
+        ),
+        (_, None) => println!(
+            "local rendering unavailable: no web build (run `bash web/build.sh`, or pass --web DIR); the page renders \
+             on this server"
+        ),
+    }
     if server.addr.ip().is_loopback() {
         println!("loopback only: to open it on a phone, restart with --bind LAN_ADDRESS:PORT (see the README)");
     }

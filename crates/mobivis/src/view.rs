@@ -1,9 +1,12 @@
-//! Turns the CLI's view options into [`RaycastSettings`]: the one place that
-//! decides default cameras, presets, windows and the exact mode.
+//! Turns the CLI's view options into a [`View`] — flags parsed and checked
+//! here, their meanings and defaults (cameras, presets, windows, the exact
+//! mode) in the library's [`View::settings`], which the server and the page
+//! share.
 
 use anyhow::Result;
-use mobivis_data::raycast::{Clip, ClipPlane, MAX_CLIP_PLANES};
-use mobivis_data::{Camera, Lighting, Orbit, RaycastSettings, RenderMode, TransferFunction, ViewAxis, Volume};
+use mobivis_data::raycast::MAX_CLIP_PLANES;
+use mobivis_data::view::{TfChoice, View, VolumeFacts};
+use mobivis_data::{Orbit, RaycastSettings, RenderMode, TransferFunction, ViewAxis, Volume};
 
 use crate::errors::bad;
 
@@ -128,18 +131,7 @@ fn base_transfer_function(vol: &Volume, a: &ViewArgs) -> Result<TransferFunction
 }
 
 /// What the renderer sees of the volume (after any downsampling).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Geometry {
-    pub(crate) dims: [u32; 3],
-    pub(crate) extent: glam::Vec3,
-    pub(crate) spacing: glam::Vec3,
-}
-
-impl Geometry {
-    pub(crate) fn of(vol: &Volume) -> Self {
-        Geometry { dims: vol.dims(), extent: vol.extent(), spacing: vol.spacing() }
-    }
-}
+pub(crate) use mobivis_data::view::Geometry;
 
 /// Settings plus what the user should be told about them.
 #[derive(Debug, Clone)]
@@ -166,53 +158,20 @@ pub(crate) fn orbit(a: &ViewArgs) -> Result<Orbit> {
     })
 }
 
-/// The volume-frame point of voxel coordinates `v` (voxel i spans [i, i+1)).
-fn voxel_point(geom: &Geometry, v: [f32; 3]) -> glam::Vec3 {
-    let d = glam::Vec3::new(geom.dims[0] as f32, geom.dims[1] as f32, geom.dims[2] as f32);
-    (glam::Vec3::from_array(v) / d - 0.5) * geom.extent
-}
-
-/// The crop box and clip planes of `--crop` and `--clip`.
-pub(crate) fn clip(geom: &Geometry, a: &ViewArgs) -> Result<Clip> {
-    let mut clip = Clip::default();
-    if let Some(c) = &a.crop {
-        let v = parse_list("--crop", c, 6, 6)?;
-        for axis in 0..3 {
-            let (lo, hi) = (v[2 * axis], v[2 * axis + 1]);
-            if hi <= lo {
-                return Err(bad(format!("--crop '{c}': axis {} has an empty range {lo}…{hi}", ["x", "y", "z"][axis])));
-            }
-        }
-        clip.crop = Some((voxel_point(geom, [v[0], v[2], v[4]]), voxel_point(geom, [v[1], v[3], v[5]])));
-    }
-    if a.clip.len() > MAX_CLIP_PLANES {
-        return Err(bad(format!("--clip: {} planes given, at most {MAX_CLIP_PLANES}", a.clip.len())));
-    }
-    for c in &a.clip {
-        let v = parse_list("--clip", c, 6, 6)?;
-        let plane = ClipPlane::through(voxel_point(geom, [v[0], v[1], v[2]]), glam::Vec3::new(v[3], v[4], v[5]))
-            .ok_or_else(|| bad(format!("--clip '{c}': the normal must not be zero")))?;
-        clip.planes.push(plane);
-    }
-    Ok(clip)
-}
-
-/// Builds the ray-cast settings for `vol` rendered with geometry `geom`.
-pub(crate) fn prepare(vol: &Volume, geom: Geometry, a: &ViewArgs) -> Result<Prepared> {
-    let tf = transfer_function(vol, a)?;
-    let range = vol.range();
+/// The view the options describe (checked: a bad flag is exit 2 before
+/// any GPU work); [`View::settings`] turns it into ray-cast settings.
+pub(crate) fn view(vol: &Volume, a: &ViewArgs) -> Result<View> {
     let window = match &a.window {
         Some(w) => {
             let v = parse_list("--window", w, 2, 2)?;
             if v[1] <= v[0] {
                 return Err(bad(format!("--window '{w}': HI must be greater than LO")));
             }
-            (v[0], v[1])
+            Some((v[0], v[1]))
         }
-        None if range.1 > range.0 => range,
-        None => (range.0, range.0 + 1.0),
+        None => None,
     };
-    let view: Option<ViewAxis> = match &a.view {
+    let axis: Option<ViewAxis> = match &a.view {
         Some(v) => Some(v.parse().map_err(|e: String| bad(format!("--view: {e}")))?),
         None => None,
     };
@@ -221,49 +180,65 @@ pub(crate) fn prepare(vol: &Volume, geom: Geometry, a: &ViewArgs) -> Result<Prep
     {
         return Err(bad(format!("--step {s}: expected a sample distance between 0.01 and 64 voxels")));
     }
-    let min_sp = geom.spacing.min_element();
-    let exact = a.ortho && view.is_some() && a.size.is_none();
-    let (width, height, camera, step, jitter) = if let (true, Some(v)) = (exact, view) {
-        let (ca, ra) = v.image_axes();
-        let step = geom.spacing[v.axis()] * a.step.unwrap_or(1.0);
-        (geom.dims[ca], geom.dims[ra], Camera::exact_view(v, geom.extent), step, false)
-    } else {
-        let (w, h) = match &a.size {
-            Some(s) => parse_size(s)?,
-            None => (512, 512),
-        };
-        let aspect = w as f32 / h as f32;
-        let camera = if let Some(v) = view {
-            Camera::axis_view(v, geom.extent, a.ortho, aspect)
-        } else {
-            Camera::orbit(vol.anatomical_axes(), geom.extent, orbit(a)?, a.ortho, aspect)
-        };
-        (w, h, camera, a.step.unwrap_or(0.5) * min_sp, !a.no_jitter)
+    let size = match &a.size {
+        Some(s) => parse_size(s)?,
+        None => (512, 512),
     };
-    let iso = a.iso.unwrap_or_else(|| if vol.looks_like_ct() { 300.0 } else { vol.otsu_threshold() });
-    let preset = if a.tf.is_some() {
-        format!("file {}", a.tf.as_ref().map(|p| p.display().to_string()).unwrap_or_default())
-    } else {
-        tf.name.clone()
-    };
-    Ok(Prepared {
-        settings: RaycastSettings {
-            mode: a.mode,
-            camera,
-            width,
-            height,
-            step,
-            step_voxels: step / min_sp,
-            jitter,
-            window,
-            iso,
-            iso_color: [0.93, 0.88, 0.78],
-            tf,
-            lighting: Lighting::default(),
-            clip: clip(&geom, a)?,
-            sampling: Default::default(),
-        },
-        exact,
-        preset,
+    let (planes, crop) = clip(a)?;
+    Ok(View {
+        orbit: Some(orbit(a)?),
+        axis,
+        ortho: a.ortho,
+        mode: a.mode,
+        tf: TfChoice::Custom(Box::new(transfer_function(vol, a)?)),
+        window,
+        iso: a.iso,
+        planes,
+        crop,
+        size,
+        exact: a.size.is_none(),
+        step_voxels: a.step,
+        jitter: !a.no_jitter,
+        ..Default::default()
     })
+}
+
+/// The crop box and clip planes of `--crop` and `--clip` (voxel coordinates).
+#[allow(clippy::type_complexity)]
+fn clip(a: &ViewArgs) -> Result<(Vec<[f32; 6]>, Option<[f32; 6]>)> {
+    let mut crop = None;
+    if let Some(c) = &a.crop {
+        let v = parse_list("--crop", c, 6, 6)?;
+        for axis in 0..3 {
+            let (lo, hi) = (v[2 * axis], v[2 * axis + 1]);
+            if hi <= lo {
+                return Err(bad(format!("--crop '{c}': axis {} has an empty range {lo}…{hi}", ["x", "y", "z"][axis])));
+            }
+        }
+        crop = Some(std::array::from_fn(|i| v[i]));
+    }
+    if a.clip.len() > MAX_CLIP_PLANES {
+        return Err(bad(format!("--clip: {} planes given, at most {MAX_CLIP_PLANES}", a.clip.len())));
+    }
+    let mut planes = Vec::new();
+    for c in &a.clip {
+        let v = parse_list("--clip", c, 6, 6)?;
+        if v[3..].iter().all(|&x| x == 0.0) {
+            return Err(bad(format!("--clip '{c}': the normal must not be zero")));
+        }
+        planes.push(std::array::from_fn(|i| v[i]));
+    }
+    Ok((planes, crop))
+}
+
+/// Builds the ray-cast settings for `vol` rendered with geometry `geom`
+/// (the library's conversion of the options' [`View`]).
+pub(crate) fn prepare(vol: &Volume, geom: Geometry, a: &ViewArgs) -> Result<Prepared> {
+    let v = view(vol, a)?;
+    let settings = v.settings(&VolumeFacts::of(vol), &geom).map_err(|e| bad(e.to_string()))?;
+    let preset = match &a.tf {
+        Some(path) => format!("file {}", path.display()),
+        None => settings.tf.name.clone(),
+    };
+    Ok(Prepared { settings, exact: v.exact_axis().is_some(), preset })
 }

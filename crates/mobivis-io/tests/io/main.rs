@@ -6,6 +6,7 @@ mod dicom;
 mod env;
 mod errors;
 mod ktx2_out;
+mod memory;
 mod metaimage;
 mod nifti;
 mod nrrd;

@@ -796,7 +796,7 @@ impl AoRenderer {
         let t = cache.as_ref().expect("made above");
         let dev = &gpu.device;
         let parity = hist.parity;
-        let t0 = std::time::Instant::now();
+        let t0 = web_time::Instant::now();
         gpu.scoped("ao input pass", || {
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ao input") });
             {
@@ -813,7 +813,7 @@ impl AoRenderer {
         })?;
         gpu.wait()?;
         let input_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let t1 = std::time::Instant::now();
+        let t1 = web_time::Instant::now();
         gpu.scoped("ao passes", || {
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ao passes") });
             for (st, groups) in self.stages.iter().zip(&t.groups) {

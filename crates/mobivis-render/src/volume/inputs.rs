@@ -3,7 +3,7 @@
 //! occupancy of empty-space skipping. One builder for the CLI, the benches
 //! and the render server.
 
-use std::time::Instant;
+use web_time::Instant;
 
 use mobivis_data::bricks::{BRICK, BrickGrid};
 use mobivis_data::{RaycastSettings, Volume};

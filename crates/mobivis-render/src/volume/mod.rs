@@ -2,6 +2,7 @@
 
 mod inputs;
 mod progressive;
+mod show;
 mod slices;
 mod texture;
 
@@ -9,6 +10,7 @@ pub use slices::{MAX_PLANES, SLICES_WGSL, SliceRenderer, SliceVolume};
 
 pub use inputs::{FrameInputs, MIN_EMPTY_FRACTION, brick_grid};
 pub use progressive::{ProgressiveRenderer, RefineFrame};
+pub use show::{HISTOGRAM_BINS, LoadedVolume, ShowError, VolumeShow};
 
 pub use texture::{
     MosaicLayout, TextureEncoding, VolumeLayout, VolumePath, VolumeTexture, default_budget, mosaic_layers, plan,
@@ -20,9 +22,11 @@ use mobivis_data::RaycastSettings;
 use mobivis_data::gpu_volume::TexelFormat;
 use mobivis_data::raycast::{Backdrop, LUT_SIZE, MAX_CLIP_PLANES, ShadowGrid, gradient_epsilon};
 use mobivis_data::transfer::{GRADIENT_TABLE_SIZE, MAX_ANALYTIC_POINTS};
-use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
+use mobivis_gpu::{FrameEncoder, Gpu, GpuError, TargetView, wgpu};
 
-use crate::fullscreen::{fullscreen_pipeline, sampler_entry, texture_entry, texture_entry_unfilterable, uniform_entry};
+use crate::fullscreen::{
+    color_pass, fullscreen_pipeline, sampler_entry, texture_entry, texture_entry_unfilterable, uniform_entry,
+};
 
 /// The WGSL source of the ray caster (without its volume binding, see [`raycast_wgsl`]).
 pub const RAYCAST_WGSL: &str = include_str!("raycast.wgsl");
@@ -243,15 +247,46 @@ fn closed_form_wgsl((nc, na): (u8, u8)) -> String {
          return vec4f(rgb, a);\n}\n"
 }
 
-/// A ray-cast frame's bind group and the pipeline of its [`Variant`]
-/// ([`VolumeRaycaster::bind_with`]), for [`VolumeRaycaster::record`].
-#[derive(Debug, Clone)]
+/// A ray-cast frame's GPU state, kept from frame to frame
+/// ([`VolumeRaycaster::prepare`]): the uniform buffer of its settings
+/// (rewritten with `queue.write_buffer`), the bind group of its inputs (made
+/// again only when they are other textures) and the pipeline of its
+/// [`Variant`] and target format — so a frame allocates nothing.
+#[derive(Debug)]
 pub struct RaycastBind {
     /// The bind group.
     pub group: wgpu::BindGroup,
     /// The specialization taken.
     pub variant: Variant,
+    /// The target format the pipeline draws.
+    pub format: wgpu::TextureFormat,
+    buffer: wgpu::Buffer,
     pipeline: wgpu::RenderPipeline,
+    bound: Bound,
+}
+
+/// What a bind group binds, by identity (wgpu handles compare by object).
+#[derive(Debug, Clone, PartialEq)]
+struct Bound {
+    volume: wgpu::Texture,
+    lut: wgpu::Buffer,
+    table2d: wgpu::Texture,
+    skip: Option<wgpu::Texture>,
+    backdrop: Option<wgpu::Texture>,
+    shadow: Option<wgpu::Texture>,
+}
+
+impl Bound {
+    fn of(inputs: &crate::VolumeInputs<'_>) -> Self {
+        Bound {
+            volume: inputs.vol.texture.clone(),
+            lut: inputs.lut.lut.clone(),
+            table2d: inputs.lut.table2d.clone(),
+            skip: inputs.skip.map(|s| s.texture.clone()),
+            backdrop: inputs.backdrop.map(|b| b.depth.clone()),
+            shadow: inputs.shadow.map(|s| s.texture.clone()),
+        }
+    }
 }
 
 #[repr(C)]
@@ -300,8 +335,8 @@ pub struct VolumeRaycaster {
     /// The 3D-texture bind group layout (none without 3D textures).
     texture3d: Option<wgpu::BindGroupLayout>,
     mosaic: wgpu::BindGroupLayout,
-    /// The pipelines of the variants used so far (made on first use).
-    pipelines: std::sync::Mutex<std::collections::HashMap<Variant, wgpu::RenderPipeline>>,
+    /// The pipelines of the variants and target formats used so far (made on first use).
+    pipelines: std::sync::Mutex<std::collections::HashMap<(Variant, wgpu::TextureFormat), wgpu::RenderPipeline>>,
     volume_sampler: wgpu::Sampler,
     /// A 1×1 occupancy for frames without skipping.
     no_skip: wgpu::Texture,
@@ -581,9 +616,14 @@ fn bind_layout(gpu: &Gpu, mosaic: bool) -> wgpu::BindGroupLayout {
     })
 }
 
-fn pipeline(gpu: &Gpu, v: Variant, layout: &wgpu::BindGroupLayout) -> wgpu::RenderPipeline {
+fn pipeline(
+    gpu: &Gpu,
+    v: Variant,
+    format: wgpu::TextureFormat,
+    layout: &wgpu::BindGroupLayout,
+) -> wgpu::RenderPipeline {
     let what = format!(
-        "{}, mode {}{}{}{}{}{}{}",
+        "{}, mode {}{}{}{}{}{}{}, {format:?}",
         if v.mosaic { "mosaic" } else { "3D texture" },
         v.mode,
         if v.tf2d { ", 2D transfer function" } else { "" },
@@ -605,7 +645,7 @@ fn pipeline(gpu: &Gpu, v: Variant, layout: &wgpu::BindGroupLayout) -> wgpu::Rend
     let label = format!("volume ray-cast pipeline ({what})");
     if v.backdrop {
         // The backdrop shows wherever rays miss the box: every pixel.
-        return fullscreen_pipeline(&gpu.device, &label, &pl, &module, "fs_main", &[OffscreenTarget::FORMAT]);
+        return fullscreen_pipeline(&gpu.device, &label, &pl, &module, "fs_main", &[format]);
     }
     // Else the box's back faces: only pixels whose rays meet the box.
     gpu.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
@@ -628,11 +668,7 @@ fn pipeline(gpu: &Gpu, v: Variant, layout: &wgpu::BindGroupLayout) -> wgpu::Rend
             module: &module,
             entry_point: Some("fs_main"),
             compilation_options: Default::default(),
-            targets: &[Some(wgpu::ColorTargetState {
-                format: OffscreenTarget::FORMAT,
-                blend: None,
-                write_mask: wgpu::ColorWrites::ALL,
-            })],
+            targets: &[Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })],
         }),
         multiview_mask: None,
         cache: None,
@@ -661,19 +697,20 @@ impl VolumeRaycaster {
         })
     }
 
-    /// The pipeline of variant `v` (made, checked, on first use).
+    /// The pipeline of variant `v` drawing `format` (made, checked, on first use).
     fn pipeline(
         &self,
         gpu: &Gpu,
         v: Variant,
+        format: wgpu::TextureFormat,
         layout: &wgpu::BindGroupLayout,
     ) -> Result<wgpu::RenderPipeline, GpuError> {
         let mut map = self.pipelines.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(p) = map.get(&v) {
+        if let Some(p) = map.get(&(v, format)) {
             return Ok(p.clone());
         }
-        let p = gpu.scoped("volume ray-cast pipeline", || pipeline(gpu, v, layout))?;
-        map.insert(v, p.clone());
+        let p = gpu.scoped("volume ray-cast pipeline", || pipeline(gpu, v, format, layout))?;
+        map.insert((v, format), p.clone());
         Ok(p)
     }
 
@@ -698,54 +735,18 @@ impl VolumeRaycaster {
         lut_table(gpu, vol.range, settings)
     }
 
-    /// A bind group for one volume, table and settings (the uniform buffer
-    /// is created here; re-create when the camera or settings change).
-    pub fn bind(
+    /// Makes `frame` ready to draw `inputs` with `settings` into targets of
+    /// `format`: the settings are written into its uniform buffer, the
+    /// pipeline of their [`Variant`] is looked up, and the bind group is made
+    /// again only when `frame` is `None` or bound other textures.
+    pub fn prepare(
         &self,
         gpu: &Gpu,
-        vol: &VolumeTexture,
-        lut: &TransferTables,
-        settings: &RaycastSettings,
-    ) -> Result<RaycastBind, GpuError> {
-        self.bind_skipping(gpu, vol, lut, settings, None)
-    }
-
-    /// [`Self::bind`] with empty-space skipping over `skip` (composite and
-    /// iso; the image is the same, with fewer samples).
-    pub fn bind_skipping(
-        &self,
-        gpu: &Gpu,
-        vol: &VolumeTexture,
-        lut: &TransferTables,
-        settings: &RaycastSettings,
-        skip: Option<&SkipTexture>,
-    ) -> Result<RaycastBind, GpuError> {
-        self.bind_with(gpu, vol, lut, settings, skip, None)
-    }
-
-    /// [`Self::bind_skipping`] composited with opaque geometry where
-    /// `backdrop` is given (rays stop at its depth, the volume goes over
-    /// its colour).
-    pub fn bind_with(
-        &self,
-        gpu: &Gpu,
-        vol: &VolumeTexture,
-        lut: &TransferTables,
-        settings: &RaycastSettings,
-        skip: Option<&SkipTexture>,
-        backdrop: Option<&BackdropTexture>,
-    ) -> Result<RaycastBind, GpuError> {
-        self.bind_inputs(gpu, &crate::VolumeInputs { vol, lut, skip, backdrop, shadow: None }, settings)
-    }
-
-    /// A bind group for every input of [`crate::VolumeInputs`]: with volume
-    /// shadows where `inputs.shadow` is given (composite with shading).
-    pub fn bind_inputs(
-        &self,
-        gpu: &Gpu,
+        frame: &mut Option<RaycastBind>,
         inputs: &crate::VolumeInputs<'_>,
         settings: &RaycastSettings,
-    ) -> Result<RaycastBind, GpuError> {
+        format: wgpu::TextureFormat,
+    ) -> Result<(), GpuError> {
         let crate::VolumeInputs { vol, lut, skip, backdrop, shadow } = *inputs;
         let mut params = params(vol, settings);
         if let Some(sh) = shadow {
@@ -765,38 +766,58 @@ impl VolumeRaycaster {
         if backdrop.is_some() {
             params.clip[2] = 1.0;
         }
+        if let Some(sk) = skip {
+            let [x, y, z] = sk.bricks;
+            params.skip = [x as f32, y as f32, z as f32, 1.0];
+            params.brick = [sk.brick as f32, 0.0, 0.0, 0.0];
+        }
+        if shadow.is_some() && !gpu.tier().has_3d_textures() {
+            return Err(GpuError::Unsupported("volume shadows need 3D textures".into()));
+        }
+        let layout = self.for_volume(vol)?;
+        let variant = Variant::of(vol, settings, skip.is_some(), backdrop.is_some(), shadow.is_some());
+        let pipeline = self.pipeline(gpu, variant, format, layout)?;
+        let bound = Bound::of(inputs);
+        if let Some(f) = frame.as_mut().filter(|f| f.bound == bound) {
+            gpu.queue.write_buffer(&f.buffer, 0, bytemuck::bytes_of(&params));
+            (f.variant, f.format, f.pipeline) = (variant, format, pipeline);
+            return Ok(());
+        }
+        let buffer = gpu.scoped("volume ray-cast params", || {
+            use wgpu::util::DeviceExt;
+            gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("volume ray-cast params"),
+                contents: bytemuck::bytes_of(&params),
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            })
+        })?;
+        let group = self.bind_group(gpu, inputs, layout, &buffer)?;
+        *frame = Some(RaycastBind { group, variant, format, buffer, pipeline, bound });
+        Ok(())
+    }
+
+    /// The bind group of `inputs` with the uniform `buffer`.
+    fn bind_group(
+        &self,
+        gpu: &Gpu,
+        inputs: &crate::VolumeInputs<'_>,
+        layout: &wgpu::BindGroupLayout,
+        buffer: &wgpu::Buffer,
+    ) -> Result<wgpu::BindGroup, GpuError> {
+        let crate::VolumeInputs { vol, lut, skip, backdrop, shadow } = *inputs;
         let bd = backdrop.unwrap_or(&self.no_backdrop);
         let view = |t: &wgpu::Texture, label: &str| {
             t.create_view(&wgpu::TextureViewDescriptor { label: Some(label), ..Default::default() })
         };
         let (bd_depth, bd_color) = (view(&bd.depth, "backdrop depth view"), view(&bd.color, "backdrop colour view"));
         let table2d = view(&lut.table2d, "2D transfer-function view");
-        if let Some(sk) = skip {
-            let [x, y, z] = sk.bricks;
-            params.skip = [x as f32, y as f32, z as f32, 1.0];
-            params.brick = [sk.brick as f32, 0.0, 0.0, 0.0];
-        }
-        let occ_view = skip
-            .map_or(&self.no_skip, |s| &s.texture)
-            .create_view(&wgpu::TextureViewDescriptor { label: Some("brick occupancy view"), ..Default::default() });
-        let layout = self.for_volume(vol)?;
-        let variant = Variant::of(vol, settings, skip.is_some(), backdrop.is_some(), shadow.is_some());
-        let pipeline = self.pipeline(gpu, variant, layout)?;
+        let occ_view = view(skip.map_or(&self.no_skip, |s| &s.texture), "brick occupancy view");
         // The shadow grid where the layout has its binding (a lit one without shadows).
         let shadow_view = shadow
             .or(self.no_shadow.as_ref())
             .map(|sh| view(&sh.texture, "volume shadow view"))
             .filter(|_| gpu.tier().has_3d_textures());
-        if shadow.is_some() && shadow_view.is_none() {
-            return Err(GpuError::Unsupported("volume shadows need 3D textures".into()));
-        }
-        let group = gpu.scoped("volume ray-cast bind group", || {
-            use wgpu::util::DeviceExt;
-            let buffer = gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("volume ray-cast params"),
-                contents: bytemuck::bytes_of(&params),
-                usage: wgpu::BufferUsages::UNIFORM,
-            });
+        gpu.scoped("volume ray-cast bind group", || {
             let mut entries = vec![
                 wgpu::BindGroupEntry { binding: 0, resource: buffer.as_entire_binding() },
                 wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(&vol.view) },
@@ -815,40 +836,35 @@ impl VolumeRaycaster {
                 layout,
                 entries: &entries,
             })
-        })?;
-        Ok(RaycastBind { group, variant, pipeline })
+        })
     }
 
-    /// Records the ray-cast pass of `vol` (bound by [`Self::bind`]) into
-    /// `enc`, drawing into `target`.
+    /// Records the ray-cast pass of `frame` (made ready by [`Self::prepare`]
+    /// for the volume `vol`) into `enc`, drawing into `target` (cleared to
+    /// opaque black first). Records only: the caller submits.
     pub fn record(
         &self,
-        enc: &mut wgpu::CommandEncoder,
-        target: &OffscreenTarget,
+        enc: &mut FrameEncoder,
+        target: TargetView<'_>,
         vol: &VolumeTexture,
-        bind: &RaycastBind,
-        timer: &mut GpuTimer,
+        frame: &RaycastBind,
     ) -> Result<(), GpuError> {
-        if bind.variant.mosaic != matches!(vol.layout, VolumeLayout::Mosaic(_)) {
+        if frame.variant.mosaic != matches!(vol.layout, VolumeLayout::Mosaic(_)) {
             return Err(GpuError::Unsupported("the bind group was made for another volume layout".into()));
         }
-        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("volume ray cast"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &target.view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
-            })],
-            depth_stencil_attachment: None,
-            timestamp_writes: timer.pass("raycast"),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
-        pass.set_pipeline(&bind.pipeline);
-        pass.set_bind_group(0, &bind.group, &[]);
+        if frame.format != target.format {
+            return Err(GpuError::Unsupported(format!(
+                "the frame was prepared for {:?} targets, not {:?}",
+                frame.format, target.format
+            )));
+        }
+        let ts = enc.timer.pass("raycast");
+        let mut pass =
+            color_pass(&mut enc.encoder, "volume ray cast", target.view, wgpu::LoadOp::Clear(wgpu::Color::BLACK), ts);
+        pass.set_pipeline(&frame.pipeline);
+        pass.set_bind_group(0, &frame.group, &[]);
         // A fullscreen triangle with a backdrop, else the box's 12 triangles.
-        pass.draw(if bind.variant.backdrop { 0..3 } else { 0..36 }, 0..1);
+        pass.draw(if frame.variant.backdrop { 0..3 } else { 0..36 }, 0..1);
         Ok(())
     }
 }

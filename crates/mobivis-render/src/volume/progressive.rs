@@ -7,11 +7,11 @@
 
 use mobivis_data::RaycastSettings;
 use mobivis_data::quality::FramePlan;
-use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
+use mobivis_gpu::{FrameEncoder, Gpu, GpuError, OffscreenTarget, TargetView, wgpu};
 
-use crate::frame::{FrameStats, VolumeInputs, submit_volume_frame};
-use crate::fullscreen::{fullscreen_pipeline_blend, sampler_entry, texture_entry};
-use crate::volume::{VolumeRaycaster, linear_sampler};
+use crate::frame::{FrameStats, VolumeInputs, submit_frame};
+use crate::fullscreen::{color_pass, fullscreen_pipeline_blend, sampler_entry, texture_entry};
+use crate::volume::{RaycastBind, VolumeRaycaster, linear_sampler};
 
 const PRESENT_WGSL: &str = "
 struct VsOut {
@@ -37,7 +37,7 @@ fn fs_main(v: VsOut) -> @location(0) vec4f {
 /// What one frame of [`ProgressiveRenderer::render`] did.
 #[derive(Debug, Clone)]
 pub struct RefineFrame {
-    /// Its cost (ray cast and present; `samples` of the rendered resolution).
+    /// Its cost (ray cast and present).
     pub stats: FrameStats,
     /// The plan it rendered.
     pub plan: FramePlan,
@@ -45,18 +45,34 @@ pub struct RefineFrame {
     pub converged: bool,
 }
 
-/// Renders [`FramePlan`]s into a full-resolution output.
+/// Renders [`FramePlan`]s into a full-resolution output. Everything a frame
+/// binds is kept from frame to frame: the ray caster's uniforms and bind
+/// groups per source target, the present bind groups.
 #[derive(Debug)]
 pub struct ProgressiveRenderer {
-    pipeline: wgpu::RenderPipeline,
+    module: wgpu::ShaderModule,
+    pipeline_layout: wgpu::PipelineLayout,
+    /// The present pipelines per target format (made on first use).
+    pipelines: std::collections::HashMap<(wgpu::TextureFormat, bool), wgpu::RenderPipeline>,
     layout: wgpu::BindGroupLayout,
     sampler: wgpu::Sampler,
-    /// The reduced-resolution target of interactive frames (re-made when the scale changes).
-    low: Option<OffscreenTarget>,
+    /// The reduced-resolution target of interactive frames (re-made when
+    /// the scale changes), its ray-cast frame and present bind group.
+    low: Option<Source>,
     /// A full-resolution refinement pass.
-    pass: OffscreenTarget,
+    pass: Source,
     /// What to show: the latest interactive frame, or the mean of the passes so far.
     pub output: OffscreenTarget,
+    /// The output as a source, for [`Self::record_blit`].
+    output_group: wgpu::BindGroup,
+}
+
+/// A target the ray caster draws into and the present pass reads.
+#[derive(Debug)]
+struct Source {
+    target: OffscreenTarget,
+    frame: Option<RaycastBind>,
+    group: wgpu::BindGroup,
 }
 
 impl ProgressiveRenderer {
@@ -70,36 +86,61 @@ impl ProgressiveRenderer {
             label: Some("present bindings"),
             entries: &[texture_entry(0, wgpu::TextureViewDimension::D2), sampler_entry(1)],
         });
-        let pl = gpu.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        let pipeline_layout = gpu.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("present layout"),
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        // out = src · w + out · (1 − w), w the blend constant.
-        let mean = wgpu::BlendComponent {
-            src_factor: wgpu::BlendFactor::Constant,
-            dst_factor: wgpu::BlendFactor::OneMinusConstant,
-            operation: wgpu::BlendOperation::Add,
-        };
-        let pipeline = gpu.scoped("present pipeline", || {
-            fullscreen_pipeline_blend(
-                &gpu.device,
-                "present pipeline (upsample / accumulate)",
-                &pl,
-                &module,
-                "fs_main",
-                &[OffscreenTarget::FORMAT],
-                Some(wgpu::BlendState { color: mean, alpha: mean }),
-            )
-        })?;
-        Ok(ProgressiveRenderer {
-            pipeline,
+        let sampler = linear_sampler(gpu, "present sampler");
+        let pass = source(gpu, &layout, &sampler, width, height, "refinement pass")?;
+        let output = OffscreenTarget::new(gpu, width, height, "progressive output")?;
+        let output_group = present_group(gpu, &layout, &sampler, &output)?;
+        let mut pr = ProgressiveRenderer {
+            module,
+            pipeline_layout,
+            pipelines: Default::default(),
             layout,
-            sampler: linear_sampler(gpu, "present sampler"),
+            sampler,
             low: None,
-            pass: OffscreenTarget::new(gpu, width, height, "refinement pass")?,
-            output: OffscreenTarget::new(gpu, width, height, "progressive output")?,
-        })
+            pass,
+            output,
+            output_group,
+        };
+        pr.pipeline(gpu, OffscreenTarget::FORMAT, true)?;
+        Ok(pr)
+    }
+
+    /// The present pipeline into `format`, blending by the blend constant
+    /// (`blend`) or copying.
+    fn pipeline(
+        &mut self,
+        gpu: &Gpu,
+        format: wgpu::TextureFormat,
+        blend: bool,
+    ) -> Result<&wgpu::RenderPipeline, GpuError> {
+        if !self.pipelines.contains_key(&(format, blend)) {
+            // out = src · w + out · (1 − w), w the blend constant.
+            let mean = wgpu::BlendComponent {
+                src_factor: wgpu::BlendFactor::Constant,
+                dst_factor: wgpu::BlendFactor::OneMinusConstant,
+                operation: wgpu::BlendOperation::Add,
+            };
+            let p = gpu.scoped("present pipeline", || {
+                fullscreen_pipeline_blend(
+                    &gpu.device,
+                    &format!("present pipeline ({}, {format:?})", if blend { "upsample / accumulate" } else { "blit" }),
+                    &self.pipeline_layout,
+                    &self.module,
+                    "fs_main",
+                    &[format],
+                    blend.then_some(wgpu::BlendState { color: mean, alpha: mean }),
+                )
+            })?;
+            self.pipelines.insert((format, blend), p);
+        }
+        self.pipelines
+            .get(&(format, blend))
+            .ok_or_else(|| GpuError::Unsupported("the present pipeline was not made".into()))
     }
 
     /// The image of the frame `plan` as rendered: an interactive frame's
@@ -107,21 +148,24 @@ impl ProgressiveRenderer {
     /// at a fraction of the bytes), else [`Self::output`].
     pub fn rendered(&self, plan: &FramePlan) -> &OffscreenTarget {
         match (&self.low, plan.interactive) {
-            (Some(low), true) => low,
+            (Some(low), true) => &low.target,
             _ => &self.output,
         }
     }
 
-    /// Renders `plan` of `settings` (whose width and height are the full
-    /// resolution) into [`Self::output`] and waits for it.
-    pub fn render(
+    /// Records `plan` of `settings` (whose width and height are the full
+    /// resolution) into `enc`: the ray cast into its source target, then
+    /// the present pass into [`Self::output`]. Records only: the caller
+    /// submits (see [`Self::render`] for the native driver).
+    pub fn record(
         &mut self,
         gpu: &Gpu,
+        enc: &mut FrameEncoder,
         caster: &VolumeRaycaster,
         inputs: &VolumeInputs<'_>,
         settings: &RaycastSettings,
         plan: &FramePlan,
-    ) -> Result<RefineFrame, GpuError> {
+    ) -> Result<(), GpuError> {
         let (w, h) = (self.output.width, self.output.height);
         if (settings.width, settings.height) != (w, h) {
             return Err(GpuError::Unsupported(format!(
@@ -133,52 +177,96 @@ impl ProgressiveRenderer {
         s.width = plan.width.clamp(1, w);
         s.height = plan.height.clamp(1, h);
         s.sampling = plan.sampling;
-        if plan.interactive && self.low.as_ref().is_none_or(|t| (t.width, t.height) != (s.width, s.height)) {
-            self.low = Some(OffscreenTarget::new(gpu, s.width, s.height, "interactive frame")?);
-        }
-        let src = match (&self.low, plan.interactive) {
-            (Some(low), true) => low,
-            _ => &self.pass,
-        };
-        let bind = caster.bind_inputs(gpu, inputs, &s)?;
-        let src_view = src
-            .texture
-            .create_view(&wgpu::TextureViewDescriptor { label: Some("present source"), ..Default::default() });
-        let present = gpu.scoped("present bind group", || {
-            gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("present bind group"),
-                layout: &self.layout,
-                entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&src_view) },
-                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(&self.sampler) },
-                ],
-            })
-        })?;
-        let mut timer = GpuTimer::new(gpu, 2);
-        let mut enc =
-            gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("progressive frame") });
-        caster.record(&mut enc, src, inputs.vol, &bind, &mut timer)?;
+        if plan.interactive
+            && self.low.as_ref().is_none_or(|l| (l.target.width, l.target.height) != (s.width, s.height))
         {
-            let weight = plan.blend_weight() as f64;
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("present"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.output.view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations { load: wgpu::LoadOp::Load, store: wgpu::StoreOp::Store },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: timer.pass("present"),
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_blend_constant(wgpu::Color { r: weight, g: weight, b: weight, a: weight });
-            pass.set_bind_group(0, &present, &[]);
-            pass.draw(0..3, 0..1);
+            self.low = Some(source(gpu, &self.layout, &self.sampler, s.width, s.height, "interactive frame")?);
         }
-        let stats = submit_volume_frame(gpu, enc, timer, "progressive frame", inputs.vol.extent, &s)?;
+        self.pipeline(gpu, OffscreenTarget::FORMAT, true)?;
+        let src = match (self.low.as_mut(), plan.interactive) {
+            (Some(low), true) => low,
+            _ => &mut self.pass,
+        };
+        caster.prepare(gpu, &mut src.frame, inputs, &s, src.target.format)?;
+        let frame = src.frame.as_ref().ok_or_else(|| GpuError::Unsupported("no ray-cast frame".into()))?;
+        caster.record(enc, src.target.target(), inputs.vol, frame)?;
+        let weight = plan.blend_weight() as f64;
+        let group = &src.group;
+        let pipeline = &self.pipelines[&(OffscreenTarget::FORMAT, true)];
+        let ts = enc.timer.pass("present");
+        let mut pass = color_pass(&mut enc.encoder, "present", &self.output.view, wgpu::LoadOp::Load, ts);
+        pass.set_pipeline(pipeline);
+        pass.set_blend_constant(wgpu::Color { r: weight, g: weight, b: weight, a: weight });
+        pass.set_bind_group(0, group, &[]);
+        pass.draw(0..3, 0..1);
+        Ok(())
+    }
+
+    /// Records a copy of [`Self::output`] into `target` (a canvas's surface
+    /// texture, a host's texture of any format), scaled bilinearly to its
+    /// size. Records only.
+    pub fn record_blit(
+        &mut self,
+        gpu: &Gpu,
+        enc: &mut wgpu::CommandEncoder,
+        target: TargetView<'_>,
+    ) -> Result<(), GpuError> {
+        self.pipeline(gpu, target.format, false)?;
+        let pipeline = &self.pipelines[&(target.format, false)];
+        let mut pass = color_pass(enc, "blit output", target.view, wgpu::LoadOp::Clear(wgpu::Color::BLACK), None);
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, &self.output_group, &[]);
+        pass.draw(0..3, 0..1);
+        Ok(())
+    }
+
+    /// Renders `plan` of `settings` (whose width and height are the full
+    /// resolution) into [`Self::output`] and waits for it (the native driver
+    /// of [`Self::record`]).
+    pub fn render(
+        &mut self,
+        gpu: &Gpu,
+        caster: &VolumeRaycaster,
+        inputs: &VolumeInputs<'_>,
+        settings: &RaycastSettings,
+        plan: &FramePlan,
+    ) -> Result<RefineFrame, GpuError> {
+        let mut enc = FrameEncoder::new(gpu, "progressive frame", 2);
+        self.record(gpu, &mut enc, caster, inputs, settings, plan)?;
+        let stats = submit_frame(gpu, enc, "progressive frame")?;
         Ok(RefineFrame { stats, plan: *plan, converged: plan.converges() })
     }
+}
+
+/// A source target of `width × height` and its present bind group.
+fn source(
+    gpu: &Gpu,
+    layout: &wgpu::BindGroupLayout,
+    sampler: &wgpu::Sampler,
+    width: u32,
+    height: u32,
+    label: &str,
+) -> Result<Source, GpuError> {
+    let target = OffscreenTarget::new(gpu, width, height, label)?;
+    let group = present_group(gpu, layout, sampler, &target)?;
+    Ok(Source { target, frame: None, group })
+}
+
+/// The present pass's bind group reading `src`.
+fn present_group(
+    gpu: &Gpu,
+    layout: &wgpu::BindGroupLayout,
+    sampler: &wgpu::Sampler,
+    src: &OffscreenTarget,
+) -> Result<wgpu::BindGroup, GpuError> {
+    gpu.scoped("present bind group", || {
+        gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("present bind group"),
+            layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(&src.view) },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::Sampler(sampler) },
+            ],
+        })
+    })
 }

@@ -19,10 +19,11 @@ use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 use mobivis_data::slices::{MprPlane, SlicePolygon, axis_stack, dominant_axis, view_aligned};
 use mobivis_data::{Lighting, RaycastSettings, RenderMode, TransferFunction, Volume};
-use mobivis_gpu::{Gpu, GpuError, GpuTimer, OffscreenTarget, wgpu};
+use mobivis_gpu::{FrameEncoder, Gpu, GpuError, OffscreenTarget, wgpu};
 
 use super::{Params, VolumeLayout, VolumeTexture, linear_sampler, lut_table, params, raycast_wgsl};
-use crate::frame::FrameStats;
+use crate::frame::{FrameStats, submit_frame};
+use crate::fullscreen::color_pass;
 
 /// The WGSL of the slice and MPR passes (appended to [`raycast_wgsl`]).
 pub const SLICES_WGSL: &str = include_str!("slices.wgsl");
@@ -201,39 +202,22 @@ fn pipelines(gpu: &Gpu, mosaic: bool) -> Pipelines {
 }
 
 /// Records one render pass into `target` (cleared to black) with `draw`,
-/// submits it, waits, and returns the pass times and the wall time.
+/// and runs it through the native driver ([`submit_frame`]): its pass
+/// times and wall time.
 fn one_pass(
     gpu: &Gpu,
     target: &OffscreenTarget,
     label: &str,
     timer_label: &str,
     draw: impl FnOnce(&mut wgpu::RenderPass<'_>),
-) -> Result<(Vec<mobivis_gpu::PassTime>, f64), GpuError> {
-    let mut timer = GpuTimer::new(gpu, 1);
-    let mut enc = gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+) -> Result<FrameStats, GpuError> {
+    let mut enc = FrameEncoder::new(gpu, label, 1);
     {
-        let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some(label),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &target.view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::BLACK), store: wgpu::StoreOp::Store },
-            })],
-            depth_stencil_attachment: None,
-            timestamp_writes: timer.pass(timer_label),
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        let ts = enc.timer.pass(timer_label);
+        let mut pass = color_pass(&mut enc.encoder, label, &target.view, wgpu::LoadOp::Clear(wgpu::Color::BLACK), ts);
         draw(&mut pass);
     }
-    timer.resolve(&mut enc);
-    let start = std::time::Instant::now();
-    gpu.queue.submit([enc.finish()]);
-    gpu.wait()?;
-    let wall_ms = start.elapsed().as_secs_f64() * 1e3;
-    gpu.check(label)?;
-    Ok((timer.read(gpu)?, wall_ms))
+    submit_frame(gpu, enc, label)
 }
 
 /// Pixels covered by the polygons in the image of `s` (the fragments a
@@ -384,7 +368,7 @@ impl SliceRenderer {
             })
         };
         let slices = buffer("slice vertices", &tris)?;
-        let (passes, wall_ms) = one_pass(gpu, target, label, "slices", |pass| {
+        let stats = one_pass(gpu, target, label, "slices", |pass| {
             pass.set_bind_group(0, &bind, &[]);
             if mode == 2 {
                 // White where any slice lands, so the minimum starts at 1
@@ -401,7 +385,7 @@ impl SliceRenderer {
             pass.set_vertex_buffer(0, slices.slice(..));
             pass.draw(0..tris.len() as u32, 0..1);
         })?;
-        Ok(FrameStats { passes, wall_ms, samples: fragments(&polys, s) })
+        Ok(FrameStats { samples: Some(fragments(&polys, s)), ..stats })
     }
 
     /// Renders the MPR `plane` of `tex` (a `plane.width × plane.height`
@@ -447,12 +431,12 @@ impl SliceRenderer {
         };
         let lut = lut_table(gpu, tex.range, &s)?;
         let (bind, pipes) = self.bind(gpu, tex, &lut.lut, &p, &sp)?;
-        let (passes, wall_ms) = one_pass(gpu, target, "MPR plane", "mpr", |pass| {
+        let stats = one_pass(gpu, target, "MPR plane", "mpr", |pass| {
             pass.set_pipeline(&pipes.mpr);
             pass.set_bind_group(0, &bind, &[]);
             pass.draw(0..3, 0..1);
         })?;
-        Ok(FrameStats { passes, wall_ms, samples: plane.width as u64 * plane.height as u64 })
+        Ok(FrameStats { samples: Some(plane.width as u64 * plane.height as u64), ..stats })
     }
 }
 

@@ -73,6 +73,6 @@ pub(crate) fn gpu_frame(
     let lut = c.lut_table(gpu, tex, s).unwrap();
     let target = mobivis_gpu::OffscreenTarget::new(gpu, s.width, s.height, "test frame").unwrap();
     let inputs = VolumeInputs { vol: tex, lut: &lut, skip: extra.skip, backdrop: extra.backdrop, shadow: extra.shadow };
-    mobivis_render::render_volume_frame_with(gpu, c, &inputs, s, &target).unwrap();
+    mobivis_render::render_volume_frame(gpu, c, &inputs, s, &target).unwrap();
     target.read(gpu).unwrap()
 }
