@@ -67,6 +67,7 @@ async function measure(browser, backend, name) {
   const b = await page.evaluate(() => window.mobivisBench());
   rays = rays || b.rays;
   const heap = await page.evaluate(() => (performance.memory ? performance.memory.usedJSHeapSize : null));
+  // The driver under the page's WebGL2 (its WebGPU is on SwiftShader in every configuration tried).
   const renderer = await page.evaluate(() => {
     const gl = document.createElement('canvas').getContext('webgl2');
     const e = gl && gl.getExtension('WEBGL_debug_renderer_info');
@@ -95,7 +96,7 @@ async function measure(browser, backend, name) {
     wasm_gzip_bytes: wasmGzip,
     js_heap_bytes: heap,
     wasm_memory_bytes: b.wasm_memory_bytes,
-    renderer,
+    webgl_renderer: renderer,
   });
   await page.close();
 }
@@ -113,7 +114,7 @@ async function floor(browser, name) {
     frames: ms.length,
     samples_per_frame: f.samples,
     ns_per_sample: round((pct(ms, 0.5) * 1e6) / f.samples, 3),
-    renderer: f.renderer,
+    webgl_renderer: f.renderer,
   });
   await page.close();
 }
@@ -151,7 +152,7 @@ runs.splice(backends.length, 0, {
   // The same view as the page's (512², the default camera, half-voxel steps).
   samples_per_frame: full ? full.samples_per_frame : null,
   ns_per_sample_still: full ? round((ns.ms_p50 * 1e6) / full.samples_per_frame, 3) : null,
-  renderer: native.adapter && native.adapter.name,
+  adapter: native.adapter && native.adapter.name,
 });
 for (const r of runs.filter((x) => x.name.startsWith('web/webg'))) {
   const f = runs.find((x) => x.name === (r.name.endsWith('-mesa') ? 'web/floor-mesa' : 'web/floor'));

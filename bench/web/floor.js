@@ -155,5 +155,6 @@ window.floorBench = async (r, url, frames) => {
     gl.deleteSync(sync);
     ms.push(performance.now() - t0);
   }
-  return { ms, samples: countSamples(r), renderer: gl.getParameter(gl.RENDERER) };
+  const info = gl.getExtension('WEBGL_debug_renderer_info');
+  return { ms, samples: countSamples(r), renderer: gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER) };
 };

@@ -69,9 +69,6 @@ async function ready(page, what, errors = []) {
 
 // Waits for the page to leave the ready state (a new view is being rendered), then for its final frame.
 async function rerender(page, what, act) {
-  await page.evaluate(() => {
-    window.__seen = false;
-  });
   await act();
   await page.waitForFunction(() => window.mobivisReady === false || window.mobivisError, null, { timeout: 20000 }).catch(() => {});
   return ready(page, what);
@@ -112,6 +109,21 @@ try {
           const db = psnr(got, want);
           check(db >= c.min, `${what}: ${db.toFixed(1)} dB vs the CPU reference (≥ ${c.min})`);
         }
+      } catch (e) {
+        check(false, `${what}: ${e.message}`);
+      }
+    }
+    // --- a file of this device, opened with the file picker (no URL, no server) ---
+    if (backend === backends[0]) {
+      const c = cases.find((x) => x.interact);
+      const what = `${backend} file picker`;
+      try {
+        await page.goto(`${staticUrl}index.html?size=256x256&backend=${backend}`);
+        await page.waitForFunction(() => window.mobivisBackend != null || window.mobivisError, null, { timeout: 60000 });
+        await page.setInputFiles('#file', c.files);
+        const st = await ready(page, what);
+        const db = psnr(await snapshot(page), decodePng(readFileSync(c.ref)));
+        check(st.backend === backend && db >= c.min, `${what}: the picked files render as the URL does (${db.toFixed(1)} dB vs the CPU reference)`);
       } catch (e) {
         check(false, `${what}: ${e.message}`);
       }

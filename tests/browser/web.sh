@@ -16,7 +16,6 @@ work="$(mktemp -d)"
 pids=()
 cleanup() {
   for p in "${pids[@]}"; do kill "$p" 2>/dev/null || true; done
-  [ -f "$work/nginx.pid" ] && kill "$(cat "$work/nginx.pid")" 2>/dev/null || true
   rm -rf "$work"
 }
 trap cleanup EXIT
@@ -63,7 +62,9 @@ for input in "$name" "$base.mvol"; do
   refs "mip-$tag" "$site/$input" --mode mip --view +z --ortho
   refs "iso-$tag" "$site/$input" --mode iso --size 256x256 --step 0.125
   first=$([ "$input" = "$name" ] && echo true || echo false)
-  cases+="{\"name\":\"composite $input\",\"query\":\"volume=$input&size=256x256\",\"ref\":\"$work/ref-composite-$tag.png\",\"metric\":\"psnr\",\"min\":35,\"interact\":$first,\"served\":\"size=256x256\"},"
+  # The files a user would pick for it (the header and its data file).
+  files="[\"$site/$name\",$(for r in "$site"/*.raw; do printf '"%s",' "$r"; done | sed 's/,$//')]"
+  cases+="{\"name\":\"composite $input\",\"query\":\"volume=$input&size=256x256\",\"ref\":\"$work/ref-composite-$tag.png\",\"metric\":\"psnr\",\"min\":35,\"interact\":$first,\"served\":\"size=256x256\",\"files\":$files},"
   cases+="{\"name\":\"exact MIP $input\",\"query\":\"volume=$input&mode=mip&view=%2Bz&ortho=1\",\"ref\":\"$work/ref-mip-$tag.png\",\"metric\":\"rms\",\"max\":1.0},"
   cases+="{\"name\":\"iso $input\",\"query\":\"volume=$input&mode=iso&size=256x256\",\"ref\":\"$work/ref-iso-$tag.png\",\"metric\":\"psnr\",\"min\":35},"
 done

@@ -6,7 +6,7 @@ use std::pin::pin;
 use std::task::{Context, Poll, Waker};
 
 use mobivis_data::gpu_volume::{Compress, VolumeRequest};
-use mobivis_data::hybrid::{Renderer, Situation, SlowFrames};
+use mobivis_data::hybrid::{Situation, SlowFrames};
 use mobivis_data::message::{Applied, DatasetMessage, parse_client};
 use mobivis_data::quality::FramePlan;
 use mobivis_data::view::View;
@@ -345,19 +345,6 @@ impl Viewer {
         }
         let d = self.slow.decide(&s);
         serde_json::to_string(&d).map_err(err)
-    }
-
-    /// Whether the hybrid policy would keep rendering here (a shortcut of
-    /// [`Self::decide`] for the frame loop).
-    pub fn stays_local(&self, server: bool) -> bool {
-        let s = Situation {
-            local_backend: Some(self.backend.into()),
-            server,
-            does_not_fit: self.does_not_fit.clone(),
-            target_ms: self.view.target_ms as f64,
-            forced: None,
-        };
-        self.slow.decide(&s).renderer == Renderer::Local
     }
 
     /// The samples a full-resolution frame of the current view takes

@@ -4,23 +4,25 @@
 
 use anyhow::Result;
 use mobivis_data::gpu_volume::{VolumeAsset, VolumeRequest};
-use mobivis_data::quality::QualityController;
-use mobivis_data::{Camera, Orbit, RaycastSettings, Volume};
-use mobivis_gpu::Gpu;
-use mobivis_render::volume::ProgressiveRenderer;
+use mobivis_data::{Orbit, RaycastSettings, Volume};
+use mobivis_gpu::{Gpu, OffscreenTarget};
+use mobivis_render::volume::{FrameInputs, LoadedVolume, VolumeShow};
+use mobivis_render::{VolumeRaycaster, count_samples, render_volume_frame};
 use serde_json::json;
 
 use crate::bench::{BenchVolumeArgs, percentile, write_json};
 use crate::errors::bad;
-use crate::render::{GpuVolume, Renderer};
-use crate::view::{orbit, prepare};
+use crate::render::{Renderer, codecs};
+use crate::view::orbit;
 
 /// Degrees of azimuth per interactive frame of the drag.
 const DRAG_DEG_PER_FRAME: f32 = 2.0;
 /// Amplitude of the elevation's swing over the drag, degrees.
 const DRAG_SWING_DEG: f32 = 10.0;
 
-/// Runs the drag of `frames` interactive frames on `vol`; see the module docs.
+/// Runs the drag of `frames` interactive frames on `vol`; see the module
+/// docs. The frames go through the library's [`VolumeShow`] — the one
+/// orchestration of a view the server and the page use too.
 pub(crate) fn run(
     gpu: &Gpu,
     name: &str,
@@ -33,75 +35,85 @@ pub(crate) fn run(
     if a.gpu.renderer()? != Renderer::Raycast {
         return Err(bad("--drag: adaptive and progressive frames need the ray caster (--path auto, 3d or mosaic)"));
     }
-    let gv = GpuVolume::new(gpu, vol, req, Renderer::Raycast, asset)?;
-    let geom = gv.geometry();
-    let mut p = prepare(vol, geom, &a.view)?;
+    let caster = VolumeRaycaster::new(gpu)?;
+    let loaded = match asset {
+        Some(asset) => LoadedVolume::from_asset(gpu, name, asset, vol.clone(), req, &codecs)?,
+        None => LoadedVolume::upload(gpu, name, vol.clone(), req, &codecs)?,
+    };
+    let mut view = crate::view::view(vol, &a.view)?;
+    view.target_ms = a.target_ms as f32;
     let base = orbit(&a.view)?;
-    let (w, h) = (p.settings.width, p.settings.height);
-    let aspect = w as f32 / h as f32;
     let skip = !a.no_skip;
-    let inputs = gv.inputs(gpu, vol, &p.settings, skip)?;
-    let mut pr = ProgressiveRenderer::new(gpu, w, h)?;
-    let mut q = QualityController::new(w, h, a.target_ms);
-    let camera = |o: Orbit| Camera::orbit(vol.anatomical_axes(), geom.extent, o, a.view.ortho, aspect);
-    println!("path: {}", gv.choice);
-    if let Some(n) = &inputs.skip_note {
+    let mut show = VolumeShow::default();
+    show.set_skipping(skip);
+    show.apply(gpu, &caster, &loaded, &view)?;
+    let p_settings = settings_of(&show)?;
+    let (w, h) = (p_settings.width, p_settings.height);
+    println!("path: {}", loaded.texture.choice);
+    if let Some(n) = show.inputs().and_then(|i| i.skip_note.as_ref()) {
         println!("note: {n}");
     }
     // Warm-up: the converged still image at the start pose, as a viewer shows
     // it before the user grabs the volume (pipelines compile; the frames seed
     // the controller's cost per pixel).
     for _ in 0..a.warmup().max(1) {
-        q.changed();
-        while let Some(plan) = q.next_frame() {
-            let f = gv.progressive(gpu, &inputs, &p.settings, &plan, &mut pr)?;
-            q.report(&plan, f.stats.wall_ms);
+        show.redo();
+        while let Some(f) = show.render_next(gpu, &caster, &loaded)? {
+            show.report(&f.plan, f.stats.wall_ms);
         }
     }
     // The drag: every frame the camera moved.
     let (mut ms, mut scales, mut samples) = (Vec::new(), Vec::new(), 0u64);
     for i in 0..frames {
         let phase = (i + 1) as f32 / frames as f32 * std::f32::consts::TAU;
-        let o = Orbit {
+        view.orbit = Some(Orbit {
             azimuth_deg: base.azimuth_deg + DRAG_DEG_PER_FRAME * (i + 1) as f32,
             elevation_deg: (base.elevation_deg + DRAG_SWING_DEG * phase.sin()).clamp(-89.0, 89.0),
             ..base
-        };
-        p.settings.camera = camera(o);
-        q.changed();
-        let plan = q.next_frame().expect("a changed image has a frame");
-        let f = gv.progressive(gpu, &inputs, &p.settings, &plan, &mut pr)?;
-        q.report(&plan, f.stats.wall_ms);
+        });
+        show.apply(gpu, &caster, &loaded, &view)?;
+        let f = show.render_next(gpu, &caster, &loaded)?.ok_or_else(|| bad("a changed image has a frame"))?;
+        show.report(&f.plan, f.stats.wall_ms);
         ms.push(f.stats.wall_ms);
-        scales.push(plan.scale as f64);
-        samples += f.stats.samples.unwrap_or(0);
+        scales.push(f.plan.scale as f64);
+        let at_plan = RaycastSettings { width: f.plan.width, height: f.plan.height, ..settings_of(&show)? };
+        samples += count_samples(loaded.texture.extent, &at_plan);
     }
-    let last_interactive = pr.output.read(gpu)?;
+    let output =
+        |show: &VolumeShow| show.output().ok_or_else(|| bad("no frame rendered")).and_then(|o| Ok(o.read(gpu)?));
+    let last_interactive = output(&show)?;
     // Release: refinement passes until converged.
     let mut pass_ms = Vec::new();
     let mut converged = false;
-    while let Some(plan) = q.next_frame() {
-        let f = gv.progressive(gpu, &inputs, &p.settings, &plan, &mut pr)?;
-        q.report(&plan, f.stats.wall_ms);
+    while let Some(f) = show.render_next(gpu, &caster, &loaded)? {
+        show.report(&f.plan, f.stats.wall_ms);
         pass_ms.push(f.stats.wall_ms);
         converged = f.converged;
     }
-    let still = pr.output.read(gpu)?;
+    let still = output(&show)?;
+    let p_settings = settings_of(&show)?;
     // Full quality: one full-resolution pass at step / passes (the lattice
     // the passes sample together), on the GPU; and the plain one-pass frame.
-    let passes = q.passes.max(1) as f32;
+    let passes = mobivis_data::quality::MAX_PASSES as f32;
     let fine = RaycastSettings {
-        step: p.settings.step / passes,
-        step_voxels: p.settings.step_voxels / passes,
-        ..p.settings.clone()
+        step: p_settings.step / passes,
+        step_voxels: p_settings.step_voxels / passes,
+        ..p_settings.clone()
     };
-    let (full, _) = gv.render(gpu, vol, &fine, skip)?;
-    let (one_pass, _) = gv.render(gpu, vol, &p.settings, skip)?;
+    let one = |s: &RaycastSettings| -> Result<Vec<u8>> {
+        let grid = skip.then_some(&loaded.grid);
+        let inputs = FrameInputs::build(gpu, &caster, &loaded.texture, s, grid)?;
+        let target = OffscreenTarget::new(gpu, s.width, s.height, "drag bench frame")?;
+        render_volume_frame(gpu, &caster, &inputs.for_volume(&loaded.texture), s, &target)?;
+        Ok(target.read(gpu)?)
+    };
+    let full = one(&fine)?;
+    let one_pass = one(&p_settings)?;
     let psnr = |x: &[u8], y: &[u8]| {
         let v = mobivis_bake::metrics::psnr_rgb8(x, y);
         if v.is_finite() { v } else { 99.0 }
     };
-    let reference = (!a.no_reference).then(|| mobivis_bake::raycast::render(vol, &p.settings));
+    let reference = (!a.no_reference).then(|| mobivis_bake::raycast::render(vol, &p_settings));
     let over = ms.iter().filter(|&&m| m > a.target_ms).count();
     let total: f64 = pass_ms.iter().sum();
     let mut sorted_ms = ms.clone();
@@ -110,14 +122,15 @@ pub(crate) fn run(
     sorted_scales.sort_by(f64::total_cmp);
     let mut sorted_pass = pass_ms.clone();
     sorted_pass.sort_by(f64::total_cmp);
-    let s = &p.settings;
+    let s = &p_settings;
+    let inputs_skip = show.inputs().is_some_and(|i| i.skip.is_some());
     println!(
         "\n{w}×{h} {}, step {:.3} voxels, target {:.1} ms, drag of {frames} frames ({DRAG_DEG_PER_FRAME}° each, \
          elevation ±{DRAG_SWING_DEG}°), skipping {}",
         s.mode.name(),
         s.step_voxels,
         a.target_ms,
-        if inputs.skip.is_some() { "on" } else { "off" }
+        if inputs_skip { "on" } else { "off" }
     );
     println!(
         "interactive: ms p50 {:.2}, p95 {:.2}, max {:.2}; {over} of {frames} frames over the target; \
@@ -153,12 +166,12 @@ pub(crate) fn run(
         "scale_max": sorted_scales.last(),
         "samples_per_frame": samples as f64 / frames as f64,
         "psnr_vs_full_quality": psnr(&last_interactive, &full),
-        "skip": inputs.skip.is_some(),
+        "skip": inputs_skip,
         "width": w,
         "height": h,
         "mode": s.mode.name(),
         "step_voxels": s.step_voxels,
-        "path": gv.choice,
+        "path": loaded.texture.choice,
     });
     let still_run = json!({
         "name": "mobivis/still",
@@ -179,4 +192,9 @@ pub(crate) fn run(
     let caps = gpu.capabilities();
     println!("{} ({}, tier {}), input {name}", caps.adapter, caps.backend, caps.tier);
     write_json(a, caps, name, vec![interactive, still_run])
+}
+
+/// The settings of the view `show` holds.
+fn settings_of(show: &VolumeShow) -> Result<RaycastSettings> {
+    show.settings().cloned().ok_or_else(|| bad("no view applied"))
 }

@@ -12,7 +12,7 @@ use mobivis_io::{RawParams, ReadOptions};
 use mobivis_render::frame::FrameStats;
 use mobivis_render::volume::VolumePath;
 use mobivis_render::volume::{FrameInputs, ShadowTexture, brick_grid};
-use mobivis_render::volume::{ProgressiveRenderer, RefineFrame, SliceRenderer, SliceVolume};
+use mobivis_render::volume::{SliceRenderer, SliceVolume};
 use mobivis_render::{VolumeRaycaster, VolumeTexture, count_samples, render_volume_frame};
 
 use crate::errors::bad;
@@ -388,31 +388,6 @@ impl GpuVolume {
                 r.render(gpu, v, s, target)?
             }
         })
-    }
-
-    /// Renders the frame `plan` of the quality controller into `pr`'s output
-    /// (the ray caster only: interactive frames at reduced resolution,
-    /// refinement passes accumulated).
-    pub(crate) fn progressive(
-        &self,
-        gpu: &Gpu,
-        inputs: &FrameInputs,
-        s: &RaycastSettings,
-        plan: &mobivis_data::quality::FramePlan,
-        pr: &mut ProgressiveRenderer,
-    ) -> Result<RefineFrame> {
-        match &self.kind {
-            Kind::Ray(t) => {
-                let vi = inputs.for_volume(t);
-                let mut f = pr.render(gpu, &self.caster, &vi, s, plan)?;
-                let at_plan = RaycastSettings { width: plan.width, height: plan.height, ..s.clone() };
-                f.stats.samples = Some(count_samples(t.extent, &at_plan));
-                Ok(f)
-            }
-            Kind::Slices(..) => {
-                Err(bad("adaptive and progressive frames need the ray caster (--path auto, 3d or mosaic)"))
-            }
-        }
     }
 
     /// The transfer-function table of `s` and, where `skip` is on and the

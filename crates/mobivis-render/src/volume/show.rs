@@ -118,6 +118,8 @@ pub struct VolumeShow {
     /// A change is waiting for its interactive frame.
     change_pending: bool,
     interacting: bool,
+    /// Empty-space skipping turned off (a benchmark's comparison).
+    no_skip: bool,
 }
 
 impl VolumeShow {
@@ -137,7 +139,8 @@ impl VolumeShow {
         let tables_same =
             old.is_some_and(|o| o.mode == s.mode && o.tf == s.tf && o.window == s.window && o.iso == s.iso);
         if !tables_same || self.inputs.is_none() {
-            let grid = matches!(s.mode, RenderMode::Composite | RenderMode::Iso).then_some(&loaded.grid);
+            let skips = !self.no_skip && matches!(s.mode, RenderMode::Composite | RenderMode::Iso);
+            let grid = skips.then_some(&loaded.grid);
             self.inputs = Some(FrameInputs::build(gpu, caster, &loaded.texture, &s, grid)?);
         }
         let (w, h) = (s.width, s.height);
@@ -163,6 +166,15 @@ impl VolumeShow {
         Ok(())
     }
 
+    /// Turns empty-space skipping on (the default) or off; the next
+    /// [`Self::apply`] rebuilds what the frames bind.
+    pub fn set_skipping(&mut self, on: bool) {
+        if self.no_skip == on {
+            self.no_skip = !on;
+            self.inputs = None;
+        }
+    }
+
     /// Renders the current view again as an interactive frame next (what a
     /// client probes the interactive frame time with, as a drag would).
     pub fn redo(&mut self) {
@@ -174,7 +186,7 @@ impl VolumeShow {
 
     /// Forgets the view (another kind of dataset is shown).
     pub fn clear(&mut self) {
-        *self = VolumeShow { qc: self.qc.take(), ..Default::default() };
+        *self = VolumeShow { qc: self.qc.take(), no_skip: self.no_skip, ..Default::default() };
     }
 
     /// Whether a frame is due: a change not yet shown, or refinement of a
