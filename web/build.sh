@@ -44,7 +44,7 @@ if [ -n "$opt" ]; then
     --enable-reference-types --enable-multivalue --enable-mutable-globals \
     -o "$stage/pkg/mobivis_web_bg.wasm" "$stage/pkg/mobivis_web_bg.wasm"
 fi
-cp web/index.html web/app.css web/app.js web/remote.js web/local.js "$stage/"
+cp web/index.html web/app.css web/app.js web/remote.js web/local.js web/tf.js "$stage/"
 # Swap the finished folder in: a failed build leaves the old one whole.
 rm -rf "$out/pkg.old"
 [ -d "$out/pkg" ] && mv "$out/pkg" "$out/pkg.old"

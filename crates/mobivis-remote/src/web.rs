@@ -2,7 +2,7 @@
 //!
 //! - `GET /` — the browser client (the repository's `web/`: plain HTML,
 //!   CSS and JS modules, compiled in); `/app.js`, `/app.css`,
-//!   `/remote.js`, `/local.js` — its code;
+//!   `/remote.js`, `/local.js`, `/tf.js` — its code;
 //! - `GET /pkg/FILE` — the local renderer's WebAssembly package, from the
 //!   `--web` folder `web/build.sh` wrote (404 with a clear message where
 //!   there is none: the page then renders remotely only);
@@ -36,6 +36,8 @@ const APP_JS: &str = include_str!("../../../web/app.js");
 const REMOTE_JS: &str = include_str!("../../../web/remote.js");
 /// The local renderer (the wasm package's driver).
 const LOCAL_JS: &str = include_str!("../../../web/local.js");
+/// The transfer-function editor.
+const TF_JS: &str = include_str!("../../../web/tf.js");
 /// The browser client's style.
 const APP_CSS: &str = include_str!("../../../web/app.css");
 
@@ -48,6 +50,7 @@ pub(crate) fn routes(router: Router<Arc<Shared>>) -> Router<Arc<Shared>> {
         .route("/app.js", get(|| async { asset(JS, APP_JS) }))
         .route("/remote.js", get(|| async { asset(JS, REMOTE_JS) }))
         .route("/local.js", get(|| async { asset(JS, LOCAL_JS) }))
+        .route("/tf.js", get(|| async { asset(JS, TF_JS) }))
         .route("/app.css", get(|| async { asset("text/css; charset=utf-8", APP_CSS) }))
         .route("/pkg/{file}", get(pkg))
         .route("/api/files/{name}", get(files))
