@@ -248,13 +248,26 @@ impl Ctx<'_> {
                     RenderMode::MinIp => f32::INFINITY,
                     _ => 0.0,
                 };
+                // MinIP: the minimum between the first and the last sample
+                // inside the object (at or above `iso`); `run` holds the
+                // samples since the last one inside.
+                let (mut run, mut inside) = (f32::INFINITY, false);
                 for k in k0..k1 {
                     let v = self.value(at(k as f32));
-                    acc = match s.mode {
-                        RenderMode::Mip => acc.max(v),
-                        RenderMode::MinIp => acc.min(v),
-                        _ => acc + v,
-                    };
+                    match s.mode {
+                        RenderMode::Mip => acc = acc.max(v),
+                        RenderMode::MinIp if v >= s.iso => {
+                            acc = acc.min(run.min(v));
+                            run = f32::INFINITY;
+                            inside = true;
+                        }
+                        RenderMode::MinIp if inside => run = run.min(v),
+                        RenderMode::MinIp => {}
+                        _ => acc += v,
+                    }
+                }
+                if s.mode == RenderMode::MinIp && !inside {
+                    return (bg.to_array(), (k1 - k0) as u64);
                 }
                 if s.mode == RenderMode::Average {
                     acc /= (k1 - k0) as f32;
@@ -434,12 +447,50 @@ mod tests {
         for mode in [RenderMode::Mip, RenderMode::MinIp, RenderMode::Average] {
             let mut s = settings(&vol, mode, ViewAxis::PosZ);
             s.window = (0.0, 1.0);
+            s.iso = 0.25; // MinIP: every sample is inside the object
             let img = render(&vol, &s);
             assert_eq!(img.len(), 6 * 5 * 4);
             for p in img.chunks(4) {
                 assert_eq!(p[0], 64, "{mode:?}"); // 0.25 · 255 = 63.75
             }
         }
+    }
+
+    #[test]
+    fn minip_takes_the_minimum_inside_the_object() {
+        // Air (0) around a box of tissue (1) with a cavity (0.3) at its
+        // centre, symmetric in x and y so the image's orientation is moot.
+        let n = 8usize;
+        let mut v = vec![0.0f32; n * n * n];
+        for z in 1..=6 {
+            for y in 2..=5 {
+                for x in 2..=5 {
+                    let cavity = (3..=4).contains(&x) && (3..=4).contains(&y) && (3..=4).contains(&z);
+                    v[x + n * (y + n * z)] = if cavity { 0.3 } else { 1.0 };
+                }
+            }
+        }
+        let vol = Volume::new([8, 8, 8], Vec3::ONE, VoxelData::F32(v)).unwrap();
+        let mut s = settings(&vol, RenderMode::MinIp, ViewAxis::PosZ);
+        s.window = (0.0, 1.0);
+        let at = |img: &[u8], x: usize, y: usize| img[(x + n * y) * 4];
+        for thr in [0.5, 0.3] {
+            s.iso = thr;
+            let img = render(&vol, &s);
+            // Through the cavity: its value, not the air's 0.
+            assert_eq!(at(&img, 3, 3), 77, "threshold {thr}"); // 0.3f32 · 255 = 76.500003 → 77
+            // Through tissue only: 1.
+            assert_eq!(at(&img, 2, 2), 255, "threshold {thr}");
+            // Missing the object: the background.
+            assert_eq!(at(&img, 0, 0), 0, "threshold {thr}");
+        }
+        // No threshold: the plain minimum, the air's 0 everywhere.
+        s.iso = f32::MIN;
+        assert!(render(&vol, &s).chunks(4).all(|p| p[0] == 0));
+        // A threshold above the cavity but below the tissue still spans it:
+        // the cavity lies between the tissue's first and last samples.
+        s.iso = 0.9;
+        assert_eq!(at(&render(&vol, &s), 4, 4), 77);
     }
 
     #[test]

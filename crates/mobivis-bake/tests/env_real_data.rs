@@ -21,17 +21,7 @@ use mobivis_data::env::{Cubemap, Face, Sh9, face_direction, texel_solid_angle};
 use mobivis_io::{ReadOptions, read_env_image};
 
 fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("MOBIVIS_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
-    if dir.join("hdr").is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("MOBIVIS_DATA not found at {} (required when CI=true)", dir.display());
-    }
-    println!("skipped: MOBIVIS_DATA not found");
-    None
+    mobivis_io::test_data("hdr").map(|r| r.path)
 }
 
 /// Every `.hdr` / `.exr` under `dir`, sorted.

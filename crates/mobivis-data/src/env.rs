@@ -304,6 +304,42 @@ pub fn brute_force_side(roughness: f32, samples: u32, source_size: u32) -> Optio
     (6 * (s as u64).pow(2) <= 16 * samples as u64).then_some(s)
 }
 
+/// Sub-directions per axis at which a GGX level of side `side` evaluates
+/// each output texel (their solid-angle-weighted mean is the texel):
+/// `clamp(⌈2 · (2/side) / α⌉, 1, 8)`, `α = roughness²` — two per lobe
+/// width across a texel wider than the lobe, one where the lobe covers the
+/// texel (every level of a 256² bake but the smallest). A texel is then the
+/// mean of the prefiltered radiance over its solid angle, not its value at
+/// the centre, so a sun whose lobe is narrower than a texel keeps its
+/// energy at every side (point values gained or lost 3 % at 8² and 1²).
+/// The CPU bake and the GPU pass both take it from here.
+pub fn ggx_output_supersample(roughness: f32, side: u32) -> u32 {
+    if roughness <= 0.0 {
+        return 1; // the mirror level is the source itself
+    }
+    let alpha = (roughness * roughness).max(1e-4);
+    ((4.0 / (side.max(1) as f32 * alpha)).ceil() as u32).clamp(1, 8)
+}
+
+/// `∫ D(h) max(0, n·ω) dω` for GGX `α² = a2` with `V = N`, `h` the half
+/// vector of `ω` and `n`: `4·E[max(0, n·l)]` over `h ~ D(h)(n·h)`, i.e.
+/// `4·∫₀¹ max(0, 2c²(u) − 1) du` with `c²(u) = (1 − u)/(1 + (α² − 1)u)`
+/// (midpoint rule on the 4096 intervals of `[0, u₀]`, `u₀ = 1/(1 + α²)`
+/// where the integrand reaches 0). What the bright texels taken out of the
+/// residual are normalized by, in the CPU bake and the GPU pass.
+pub fn ggx_lobe_integral(a2: f32) -> f32 {
+    let b = a2 as f64 - 1.0;
+    let u0 = 1.0 / (2.0 + b);
+    let n = 4096;
+    let mut sum = 0.0f64;
+    for i in 0..n {
+        let u = u0 * (i as f64 + 0.5) / n as f64;
+        let c2 = (1.0 - u) / (1.0 + b * u);
+        sum += (2.0 * c2 - 1.0).max(0.0);
+    }
+    (4.0 * sum * u0 / n as f64) as f32
+}
+
 /// At most this many bright texels are taken out of an environment before
 /// importance sampling ([`extract_lights`]); the CPU bake and the GPU pass
 /// use the same number.

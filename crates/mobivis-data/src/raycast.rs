@@ -18,8 +18,13 @@
 //!   `A ≥ 0.99`; `c` is shaded with two-sided Blinn–Phong from a headlight
 //!   when the transfer function asks for shading and the central-difference
 //!   gradient is not negligible.
-//! - MIP / MinIP / average: the max / min / mean of the samples, mapped
-//!   through the window to grey. Rays that miss the box are black.
+//! - MIP / average: the max / mean of the samples, mapped through the
+//!   window to grey. Rays that miss the box are black.
+//! - MinIP: the minimum of the samples *inside the object* — from the first
+//!   to the last sample at or above `iso` (the object threshold), so the
+//!   air around a body does not hide the airways within; rays that never
+//!   meet the object show the background. With `iso` at or below the value
+//!   range it is the plain minimum of every sample.
 //! - Iso: the first sample at or above the iso value, refined by 8
 //!   bisection steps between it and the previous sample, shaded with the
 //!   gradient there.
@@ -126,7 +131,8 @@ pub struct RaycastSettings {
     pub jitter: bool,
     /// Greyscale window `(lo, hi)` in voxel values.
     pub window: (f32, f32),
-    /// Isosurface value.
+    /// Isosurface value; for MinIP, the object threshold (see the top of
+    /// this module).
     pub iso: f32,
     /// Colour of the isosurface.
     pub iso_color: [f32; 3],

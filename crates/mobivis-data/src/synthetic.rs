@@ -128,6 +128,66 @@ pub fn sphere(n: u32, radius: f32, inside: u8, outside: u8) -> Volume {
     Volume::new([n; 3], Vec3::ONE, VoxelData::U8(data)).expect("sphere dims are valid")
 }
 
+/// A `w × h` equirectangular map of `background(direction)` (grey, tinted
+/// warm) with blocks of `k × k` pixels set to `value` from the pixel of each
+/// direction `d` (right and down): `(d, k, value)`.
+pub fn panorama_with_spots(
+    w: u32,
+    h: u32,
+    spots: &[(Vec3, u32, f32)],
+    background: impl Fn(Vec3) -> f32,
+) -> crate::HdrImage {
+    let mut px: Vec<[f32; 3]> = (0..w * h)
+        .map(|i| {
+            let d =
+                crate::env::equirect_direction(((i % w) as f32 + 0.5) / w as f32, ((i / w) as f32 + 0.5) / h as f32);
+            let b = background(d);
+            [b, 0.9 * b, 0.8 * b]
+        })
+        .collect();
+    for &(d, k, v) in spots {
+        let (u, t) = crate::env::equirect_uv(d.normalize());
+        let (cx, cy) = ((u * w as f32) as i64, (t * h as f32) as i64);
+        for dy in 0..k as i64 {
+            for dx in 0..k as i64 {
+                let x = (cx + dx).rem_euclid(w as i64) as u32;
+                let y = (cy + dy).clamp(0, h as i64 - 1) as u32;
+                px[(y * w + x) as usize] = [v, 0.95 * v, 0.85 * v];
+            }
+        }
+    }
+    crate::HdrImage::new(w, h, px).expect("sizes are consistent")
+}
+
+/// A 512×256 sky (0.2 at the horizon to 1 at the zenith) with three suns of
+/// 1, 2×2 and 4×4 pixels at 10⁵, 3·10⁴ and 10⁴ — near the horizon, high,
+/// and towards a cube corner (where texels are smallest): the case where a
+/// bake that depends on its sizes gains or loses light.
+pub fn suns_panorama() -> crate::HdrImage {
+    panorama_with_spots(
+        512,
+        256,
+        &[
+            (Vec3::new(0.31, 0.12, -0.94), 1, 1e5),
+            (Vec3::new(-0.55, 0.6, 0.58), 2, 3e4),
+            (Vec3::new(0.577, -0.577, 0.577), 4, 1e4),
+        ],
+        |d| 0.2 + 0.8 * d.y.max(0.0),
+    )
+}
+
+/// A 512×256 interior (0.3…0.7) lit by eight small lamps of 1–3 pixels at
+/// 450, about 900× the median.
+pub fn lamps_panorama() -> crate::HdrImage {
+    let lamps: Vec<(Vec3, u32, f32)> = (0..8)
+        .map(|i| {
+            let a = i as f32 * 0.785 + 0.3;
+            (Vec3::new(a.cos(), 0.45 + 0.05 * (i % 3) as f32, a.sin()), 1 + i % 3, 450.0)
+        })
+        .collect();
+    panorama_with_spots(512, 256, &lamps, |d| 0.5 + 0.2 * (3.0 * d.x).sin() * (2.0 * d.z).cos())
+}
+
 /// A procedural outdoor sky as an equirectangular HDR map (2:1, `width`
 /// wide, conventions of [`crate::env`]): a blue sky brightening towards the
 /// horizon, a dim brown ground, and a sun of radiance 2 000 with a 1.5°

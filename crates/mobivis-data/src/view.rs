@@ -12,7 +12,9 @@
 //! - transfer function: `ct-bone` for CT (values that look like Hounsfield
 //!   units), `mr-default` otherwise;
 //! - grey window: the value range; iso value: 300 HU for CT, Otsu's
-//!   threshold otherwise ([`VolumeFacts`]);
+//!   threshold otherwise; MinIP's object threshold (its `iso`): −500 HU for
+//!   CT (between air and tissue, so lungs and airways inside the body
+//!   count), Otsu's threshold otherwise ([`VolumeFacts`]);
 //! - samples every half voxel of the smallest spacing, jittered;
 //! - the **exact mode** — an orthographic axis view with no frame size
 //!   given (`exact`): one ray per voxel column, the frame as large as the
@@ -131,6 +133,9 @@ pub struct VolumeFacts {
     pub ct: bool,
     /// The default iso value: 300 HU for CT, Otsu's threshold otherwise.
     pub default_iso: f32,
+    /// MinIP's default object threshold: −500 HU for CT, Otsu's threshold
+    /// otherwise.
+    pub object_threshold: f32,
     /// Anterior and superior directions in the volume frame (default cameras).
     pub axes: (Vec3, Vec3),
 }
@@ -140,11 +145,13 @@ impl VolumeFacts {
     /// where the volume is not CT).
     pub fn of(vol: &Volume) -> Self {
         let ct = vol.looks_like_ct();
+        let otsu = if ct { 0.0 } else { vol.otsu_threshold() };
         VolumeFacts {
             dims: vol.dims(),
             range: vol.range(),
             ct,
-            default_iso: if ct { 300.0 } else { vol.otsu_threshold() },
+            default_iso: if ct { 300.0 } else { otsu },
+            object_threshold: if ct { -500.0 } else { otsu },
             axes: vol.anatomical_axes(),
         }
     }
@@ -259,7 +266,11 @@ impl View {
             step_voxels: step / min_sp,
             jitter,
             window: self.window.unwrap_or(facts.default_window()),
-            iso: self.iso.unwrap_or(facts.default_iso),
+            iso: self.iso.unwrap_or(if self.mode == RenderMode::MinIp {
+                facts.object_threshold
+            } else {
+                facts.default_iso
+            }),
             iso_color: [0.93, 0.88, 0.78],
             tf,
             lighting: Lighting::default(),

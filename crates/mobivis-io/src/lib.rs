@@ -103,8 +103,15 @@
 //!
 //! `tobj`, the image decoders and the `gltf` JSON parser run under
 //! `catch_unwind`, like the DICOM and EXR decoders.
+//!
+//! ## The real datasets
+//!
+//! [`data_root`] finds them by one rule for the binary, the benches and the
+//! tests (`$MOBIVIS_DATA`, else the nearest `shared/data` above the working
+//! directory); [`test_data`] is its form for test suites.
 
 mod capture;
+mod datasets;
 mod dicom;
 mod dicom_rle;
 mod dicom_walk;
@@ -135,6 +142,7 @@ pub use capture::{
     CaptureManifest, LdrImage, MAX_FRAMES, ManifestFrame, encode_png_rgb, read_capture_manifest,
     write_capture_manifest, write_exr_rgb,
 };
+pub use datasets::{DataRoot, DataRootMissing, DataSource, data_root, data_root_from, test_data};
 pub use env_image::{EnvFormat, EnvReadReport, F16_MAX, read_env_image, read_env_image_with_report};
 pub use environment::{EnvLayout, EnvSource, read_environment, read_environment_with_report};
 pub use error::IoError;

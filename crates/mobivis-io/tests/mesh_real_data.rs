@@ -16,17 +16,7 @@ use mobivis_data::{Scene, Wrap};
 use mobivis_io::{MeshFormat, MeshOptions, MeshReport, bezier_subdivisions_for, read_mesh_with_report};
 
 fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("MOBIVIS_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
-    if dir.join("meshes").is_dir() {
-        return Some(dir.join("meshes"));
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("MOBIVIS_DATA not found at {} (required when CI=true)", dir.display());
-    }
-    println!("skipped: MOBIVIS_DATA not found");
-    None
+    mobivis_io::test_data("meshes").map(|r| r.join("meshes"))
 }
 
 fn read(p: &Path) -> (Scene, MeshReport) {

@@ -12,17 +12,7 @@ use mobivis_io::{
 };
 
 fn data_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("MOBIVIS_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
-    if dir.join("volumes").is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("MOBIVIS_DATA not found at {} (required when CI=true)", dir.display());
-    }
-    println!("skipped: MOBIVIS_DATA not found");
-    None
+    mobivis_io::test_data("volumes").map(|r| r.path)
 }
 
 fn load(rel: &str) -> Option<Volume> {
@@ -190,15 +180,7 @@ fn small_cap_rejects_real_files_before_reading() {
 
 /// `$MOBIVIS_DATA/hdr`, or `None` (skipped) when missing outside CI.
 fn hdr_dir() -> Option<PathBuf> {
-    let dir = data_dir()?.join("hdr");
-    if dir.is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("{} not found (required when CI=true)", dir.display());
-    }
-    println!("skipped: MOBIVIS_DATA/hdr not found");
-    None
+    mobivis_io::test_data("hdr").map(|r| r.join("hdr"))
 }
 
 /// The studio map. Expected sums, peak and probe pixels were computed with

@@ -156,9 +156,10 @@ impl LoadedMesh {
 /// uses without `--env`.
 pub fn sky_environment() -> SceneEnvironment {
     use mobivis_bake::env as cpu;
-    let cube = cpu::build_mips(&cpu::equirect_to_cubemap(&mobivis_data::synthetic::sky(512), 64));
+    let sky = mobivis_data::synthetic::sky(512);
+    let cube = cpu::build_mips(&cpu::equirect_to_cubemap(&sky, 64));
     SceneEnvironment {
-        sh9: cpu::project_sh9(&cube),
+        sh9: cpu::project_sh9_equirect(&sky),
         ggx: cpu::ggx_prefilter(&cube, 64, 5, 128),
         dfg: (64, cpu::dfg_lut(64, 128)),
     }

@@ -1,7 +1,8 @@
 //! GPU environment prefilter: white-furnace answers (closed form) and, where
 //! the CPU twin exists, agreement with it.
 
-use mobivis_data::{Cubemap, Face};
+use mobivis_bake::env as cpu;
+use mobivis_data::{Cubemap, Face, synthetic};
 use mobivis_gpu::test_gpu;
 use mobivis_render::env::{EnvPrefilter, GpuEnvironment};
 
@@ -182,15 +183,10 @@ fn gpu_prefilters_match_the_cpu_references() {
 
 /// The real HDR maps (skipped without `MOBIVIS_DATA`, required under CI).
 fn real_maps() -> Vec<std::path::PathBuf> {
-    let root = std::env::var_os("MOBIVIS_DATA")
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    let hdr = root.join("hdr");
-    if !hdr.is_dir() {
-        assert!(std::env::var("CI").map_or(true, |v| v != "true"), "CI=true but {} is missing", hdr.display());
-        eprintln!("skipped: MOBIVIS_DATA not found at {}", root.display());
+    let Some(root) = mobivis_io::test_data("hdr") else {
         return Vec::new();
-    }
+    };
+    let hdr = root.join("hdr");
     ["colorful_studio_2k.hdr", "blender/sunrise.exr", "blender/forest.exr", "blender/interior.exr"]
         .iter()
         .map(|f| hdr.join(f))
@@ -219,28 +215,48 @@ fn ggx_brute_force(env: &Cubemap, size: u32, mips: usize) -> Cubemap {
         let s = (size >> m).max(1);
         let r = m as f32 / (mips - 1) as f32;
         let a2 = (r * r).powi(2);
+        let point = |n: glam::Vec3| {
+            let (mut acc, mut wsum) = ([0.0f64; 3], 0.0f64);
+            for (d, l, om) in &src {
+                let ndl = n.dot(*d);
+                if ndl <= 0.0 {
+                    continue;
+                }
+                let noh = n.dot((*d + n).normalize());
+                let den = noh * noh * (a2 - 1.0) + 1.0;
+                let w = (a2 / (std::f32::consts::PI * den * den) * ndl * om) as f64;
+                for k in 0..3 {
+                    acc[k] += l[k] as f64 * w;
+                }
+                wsum += w;
+            }
+            acc.map(|v| v / wsum)
+        };
+        // Each texel is the prefiltered radiance's mean over its solid angle,
+        // at the bake's sub-directions.
+        let k = mobivis_data::env::ggx_output_supersample(r, s);
         let level = Face::ALL.map(|face| {
             let mut out = Vec::new();
             for y in 0..s {
                 for x in 0..s {
-                    let n = face_direction(face, (x as f32 + 0.5) / s as f32, (y as f32 + 0.5) / s as f32).normalize();
                     if m == 0 {
-                        out.push(env.sample((n0 / s).ilog2() as usize, n));
+                        let n = face_direction(face, (x as f32 + 0.5) / s as f32, (y as f32 + 0.5) / s as f32);
+                        out.push(env.sample((n0 / s).ilog2() as usize, n.normalize()));
                         continue;
                     }
                     let (mut acc, mut wsum) = ([0.0f64; 3], 0.0f64);
-                    for (d, l, om) in &src {
-                        let ndl = n.dot(*d);
-                        if ndl <= 0.0 {
-                            continue;
+                    for j in 0..k {
+                        for i in 0..k {
+                            let (sx, sy, side) = (x * k + i, y * k + j, s * k);
+                            let n =
+                                face_direction(face, (sx as f32 + 0.5) / side as f32, (sy as f32 + 0.5) / side as f32);
+                            let w = texel_solid_angle(sx, sy, side) as f64;
+                            let v = point(n.normalize());
+                            for c in 0..3 {
+                                acc[c] += v[c] * w;
+                            }
+                            wsum += w;
                         }
-                        let noh = n.dot((*d + n).normalize());
-                        let den = noh * noh * (a2 - 1.0) + 1.0;
-                        let w = (a2 / (std::f32::consts::PI * den * den) * ndl * om) as f64;
-                        for k in 0..3 {
-                            acc[k] += l[k] as f64 * w;
-                        }
-                        wsum += w;
                     }
                     out.push(acc.map(|v| (v / wsum) as f32));
                 }
@@ -363,4 +379,34 @@ fn gpu_prefilters_match_the_cpu_references_on_real_maps() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("; "));
+}
+
+/// The GPU's GGX levels keep the energy of small bright sources at every
+/// side (each level's `Σ L·Ω` against the source's), like the CPU twin.
+#[test]
+fn gpu_ggx_levels_keep_the_energy_of_small_suns_at_every_side() {
+    let Some(gpu) = test_gpu() else { return };
+    let pre = EnvPrefilter::new(&gpu).unwrap();
+    let four_pi = 4.0 * std::f64::consts::PI;
+    for (name, img) in [("suns", synthetic::suns_panorama()), ("lamps", synthetic::lamps_panorama())] {
+        let want = cpu::equirect_mean(&img).map(|m| m * four_pi);
+        for n in [16u32, 64, 128] {
+            let cube = cpu::build_mips(&cpu::equirect_to_cubemap(&img, n));
+            let (residual, lights) = cpu::split_lights(&cube);
+            let src = GpuEnvironment::upload(&gpu, &cube, &residual, &lights).unwrap();
+            let g = pre.ggx(&gpu, &src, n, 5, 64).unwrap();
+            let errs: Vec<f64> = (0..g.mip_count())
+                .map(|m| {
+                    let e = cpu::cubemap_mean(&g, m).map(|v| v * four_pi);
+                    (0..3).map(|c| ((e[c] - want[c]) / want[c]).abs()).fold(0.0, f64::max)
+                })
+                .collect();
+            println!(
+                "{name} {n}: GPU GGX level energies off by {:?} %",
+                errs.iter().map(|e| (e * 1e4).round() / 1e2).collect::<Vec<_>>()
+            );
+            // Measured ≤ 0.1 % on lavapipe and llvmpipe (RGBA16F storage).
+            assert!(errs.iter().all(|&e| e < 0.01), "{name} {n}: {errs:?}");
+        }
+    }
 }

@@ -51,7 +51,10 @@ fn slice_renderers_match_the_ray_casting_reference() {
                 let orbit = Orbit { azimuth_deg: az, elevation_deg: el, distance: 1.0 };
                 let cam = Camera::orbit(vol.anatomical_axes(), vol.extent(), orbit, ortho, 1.0);
                 for (i, mode) in [RenderMode::Composite, RenderMode::Mip, RenderMode::MinIp].into_iter().enumerate() {
-                    let s = settings(&vol, mode, cam, 64, false);
+                    let mut s = settings(&vol, mode, cam, 64, false);
+                    // Slices blend the plain minimum over the box: the ray
+                    // caster's with no object threshold.
+                    s.iso = f32::MIN;
                     let got = frame(&gpu, &r, &sv, &s);
                     let want = mobivis_bake::raycast::render(&vol, &s);
                     let db = psnr_rgb8(&got, &want);
@@ -95,6 +98,7 @@ fn exact_axis_views_give_the_voxel_maximum_through_the_slices() {
                 s.height = d[ra];
                 s.step = vol.spacing()[view.axis()];
                 s.step_voxels = 1.0;
+                s.iso = f32::MIN;
                 for (name, sv) in slice_volumes(&gpu, &vol) {
                     let got = frame(&gpu, &r, &sv, &s);
                     let want = mobivis_bake::raycast::render(&vol, &s);

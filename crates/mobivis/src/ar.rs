@@ -71,7 +71,7 @@ fn environment_of_panorama(img: &HdrImage) -> (SceneEnvironment, Cubemap) {
     use mobivis_bake::env as cpu;
     let cube = cpu::build_mips(&cpu::equirect_to_cubemap(img, 64));
     let env = SceneEnvironment {
-        sh9: cpu::project_sh9(&cube),
+        sh9: cpu::project_sh9_equirect(img),
         ggx: cpu::ggx_prefilter(&cube, 64, 5, 128),
         dfg: (64, cpu::dfg_lut(64, 128)),
     };
@@ -334,14 +334,15 @@ pub(crate) fn run_bench(a: &BenchArArgs) -> Result<()> {
             (e, r, Some(sky))
         }
     };
-    let data = std::env::var_os("MOBIVIS_DATA").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("../shared/data"));
+    let data = crate::errors::datasets()?;
     let mut models: Vec<(String, Scene)> = vec![("cup".into(), mobivis_data::synthetic::cup(160, 81))];
     for (name, file) in [("teapot", "meshes/teapot.bez"), ("dragon", "meshes/dragon_vrip_res2.ply.gz")] {
-        let p = data.join(file);
-        if p.exists() {
-            models.push((name.into(), crate::scene::load_model_file(&p.to_string_lossy(), 16, "auto")?));
-        } else {
-            eprintln!("{name}: skipped ({} not found; set MOBIVIS_DATA)", p.display());
+        match data.as_ref().map(|d| d.join(file)) {
+            Some(p) if p.exists() => {
+                models.push((name.into(), crate::scene::load_model_file(&p.to_string_lossy(), 16, "auto")?))
+            }
+            Some(p) => eprintln!("{name}: skipped ({} not found)", p.display()),
+            None => eprintln!("{name}: skipped (no datasets; set MOBIVIS_DATA)"),
         }
     }
     let gpu = Gpu::from_env()?;

@@ -19,7 +19,7 @@ use crate::view::{Geometry, ViewArgs, orbit, prepare};
 /// Options of `mobivis bench volume`.
 #[derive(Debug, Clone, clap::Args)]
 pub(crate) struct BenchVolumeArgs {
-    /// Volume to render (default: the CT of $MOBIVIS_DATA, else a 256³ Shepp–Logan phantom).
+    /// Volume to render (default: the CT of the datasets — $MOBIVIS_DATA, else the nearest shared/data above — else a 256³ Shepp–Logan phantom).
     #[arg(long)]
     pub(crate) input: Option<PathBuf>,
     /// Timed frames [default: 50; --protocol vtk: 100].
@@ -73,10 +73,9 @@ pub(crate) struct BenchVolumeArgs {
     pub(crate) view: ViewArgs,
 }
 
-fn default_input() -> Option<PathBuf> {
-    let root = std::env::var_os("MOBIVIS_DATA").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("../shared/data"));
-    let p = root.join("volumes/cranium_ct.nhdr");
-    p.exists().then_some(p)
+fn default_input() -> Result<Option<PathBuf>> {
+    let p = crate::errors::datasets()?.map(|r| r.join("volumes/cranium_ct.nhdr"));
+    Ok(p.filter(|p| p.exists()))
 }
 
 /// The `q` quantile of `sorted` (nearest rank); NaN when empty.
@@ -135,7 +134,14 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
     if a.tf_rebuild.is_some_and(|n| !(8..=1024).contains(&n)) {
         return Err(bad("--tf-rebuild N: N must be between 8 and 1024"));
     }
-    let input = if a.protocol.is_some() { None } else { a.input.clone().or_else(default_input) };
+    let input = if a.protocol.is_some() {
+        None
+    } else {
+        match &a.input {
+            Some(p) => Some(p.clone()),
+            None => default_input()?,
+        }
+    };
     let (name, vol, asset): (String, Volume, Option<VolumeAsset>) = match input {
         Some(p) => {
             let input = InputArgs {
@@ -152,7 +158,7 @@ pub(crate) fn run(a: &BenchVolumeArgs) -> Result<()> {
         }
         None if a.protocol.is_some() => ("vtk-wavelet-256".into(), synthetic::wavelet(256), None),
         None => {
-            println!("no --input and no CT under $MOBIVIS_DATA: using a 256³ Shepp–Logan phantom");
+            println!("no --input and no CT in the datasets: using a 256³ Shepp–Logan phantom");
             ("shepp-logan-256".into(), synthetic::shepp_logan(256), None)
         }
     };

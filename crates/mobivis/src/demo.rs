@@ -49,7 +49,9 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
                 mode,
                 tf_value: (!mode.is_greyscale()).then(|| tf.clone()),
                 preset: mode.is_greyscale().then(|| "mip-grey".to_string()),
-                iso: Some(d.iso),
+                // MinIP keeps its object threshold (Otsu's): the built-in
+                // iso value is the surface the iso image shows.
+                iso: (mode == RenderMode::Iso).then_some(d.iso),
                 size: Some(size.to_string()),
                 ..Default::default()
             };
@@ -84,8 +86,8 @@ pub(crate) fn run(out: &Path, size: &str) -> Result<()> {
         irradiance_size: 32,
         dfg_size: 64,
     };
-    let cube = crate::env::cube_of(mobivis_io::EnvSource::Equirect(crate::env::demo_sky()), params.size);
-    let baked = crate::env::bake(&cube, &params, Some(&gpu))?;
+    let input = crate::env::cube_of(mobivis_io::EnvSource::Equirect(crate::env::demo_sky()), params.size);
+    let baked = crate::env::bake(&input, &params, Some(&gpu))?;
     let env_dir = out.join("env-sky");
     crate::env::write(&env_dir, &baked, &params, mobivis_io::Ktx2Format::Rgba16Float, "procedural sky")?;
     let (w, h, px) = crate::env::render_bake_dir(&env_dir, 768)?;

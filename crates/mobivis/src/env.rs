@@ -148,22 +148,29 @@ fn parse_layout(s: &str) -> Result<EnvLayout> {
     })
 }
 
-/// Loads an environment as a cubemap of side `size` with its full mip chain.
-pub(crate) fn load_cube(path: &Path, layout: EnvLayout, size: u32) -> Result<Cubemap> {
+/// An environment ready to bake: its cube at the bake's side (with the full
+/// area-preserving mip chain) and the SH9 of its radiance, projected from
+/// the source itself so it does not depend on the side chosen.
+pub(crate) struct EnvInput {
+    /// The cube at the bake's side, full mips.
+    pub(crate) cube: Cubemap,
+    /// Radiance SH9 of the source.
+    pub(crate) sh9: mobivis_data::env::Sh9,
+}
+
+/// Loads an environment for a bake at side `size`.
+pub(crate) fn load_cube(path: &Path, layout: EnvLayout, size: u32) -> Result<EnvInput> {
     let src = mobivis_io::read_environment(path, &ReadOptions::default(), layout)?;
     Ok(cube_of(src, size))
 }
 
-pub(crate) fn cube_of(src: EnvSource, size: u32) -> Cubemap {
-    let cube = match src {
-        EnvSource::Equirect(img) => cpu::equirect_to_cubemap(&img, size),
-        EnvSource::Cube(c) if c.size() == size => c,
-        EnvSource::Cube(c) => {
-            let img = cpu::cubemap_to_equirect(&c, 0, 4 * c.size(), 2 * c.size());
-            cpu::equirect_to_cubemap(&img, size)
-        }
+/// The cube of side `size` and the source's SH9 ([`EnvInput`]).
+pub(crate) fn cube_of(src: EnvSource, size: u32) -> EnvInput {
+    let (cube, sh9) = match src {
+        EnvSource::Equirect(img) => (cpu::equirect_to_cubemap(&img, size), cpu::project_sh9_equirect(&img)),
+        EnvSource::Cube(c) => (cpu::cubemap_resample(&c, size), cpu::project_sh9(&c)),
     };
-    cpu::build_mips(&cube)
+    EnvInput { cube: cpu::build_mips(&cube), sh9 }
 }
 
 /// A progress line on stderr (`indicatif`), hidden when stderr is not a terminal.
@@ -177,7 +184,8 @@ fn progress(steps: u64) -> indicatif::ProgressBar {
 }
 
 /// Runs every step of the bake on the GPU (or the CPU reference).
-pub(crate) fn bake(cube: &Cubemap, p: &BakeParams, gpu: Option<&Gpu>) -> Result<Baked> {
+pub(crate) fn bake(input: &EnvInput, p: &BakeParams, gpu: Option<&Gpu>) -> Result<Baked> {
+    let cube = &input.cube;
     let steps = 1 + p.lambert as u64 + p.ggx as u64 * 2 + (!p.phong.is_empty()) as u64;
     let bar = progress(steps);
     let mut seconds = Vec::new();
@@ -187,7 +195,7 @@ pub(crate) fn bake(cube: &Cubemap, p: &BakeParams, gpu: Option<&Gpu>) -> Result<
         bar.inc(1);
     };
     let t = Instant::now();
-    let radiance = cpu::project_sh9(cube);
+    let radiance = input.sh9;
     let irradiance_sh = cpu::irradiance_sh9(&radiance);
     let (min_raw, _) = cpu::min_irradiance(&irradiance_sh, 4096);
     let (windowed, cutoff) = cpu::window_sh9(&irradiance_sh, cpu::ShWindow::Auto, 4096);
@@ -370,12 +378,12 @@ pub(crate) fn run_bake(a: &BakeEnvArgs) -> Result<()> {
     let format = parse_format(&a.format)?;
     let layout = parse_layout(&a.layout)?;
     let t = Instant::now();
-    let cube = load_cube(&a.input, layout, p.size)?;
+    let input = load_cube(&a.input, layout, p.size)?;
     println!(
         "{}: {}² cube with {} mips ({:.2} s)",
         a.input.display(),
-        cube.size(),
-        cube.mip_count(),
+        input.cube.size(),
+        input.cube.mip_count(),
         t.elapsed().as_secs_f64()
     );
     let gpu = if a.cpu { None } else { Some(Gpu::from_env()?) };
@@ -383,7 +391,7 @@ pub(crate) fn run_bake(a: &BakeEnvArgs) -> Result<()> {
         let c = g.capabilities();
         println!("gpu: {} ({}, tier {})", c.adapter, c.backend, c.tier);
     }
-    let b = bake(&cube, &p, gpu.as_ref())?;
+    let b = bake(&input, &p, gpu.as_ref())?;
     for (name, s) in &b.seconds {
         println!("{name:<10} {s:>8.3} s ({})", b.path);
     }

@@ -48,3 +48,21 @@ pub(crate) fn one_line(e: &anyhow::Error) -> String {
     }
     parts.join(": ")
 }
+
+/// The real datasets, by [`mobivis_io::data_root`]'s one rule, announced on
+/// standard error (`data: FOLDER (from MOBIVIS_DATA)`); `None`, said as
+/// well, when there are none. A `MOBIVIS_DATA` that is not a folder is bad
+/// input, not a silent fallback.
+pub(crate) fn datasets() -> anyhow::Result<Option<mobivis_io::DataRoot>> {
+    match mobivis_io::data_root() {
+        Ok(r) => {
+            eprintln!("data: {r}");
+            Ok(Some(r))
+        }
+        Err(e) if std::env::var_os("MOBIVIS_DATA").is_some_and(|v| !v.is_empty()) => Err(bad(e.0)),
+        Err(e) => {
+            eprintln!("data: {e}");
+            Ok(None)
+        }
+    }
+}

@@ -1,9 +1,16 @@
-//! `mobivis info`: the capability report.
+//! `mobivis info`: the capability report, and where the datasets are.
 
 use anyhow::Result;
 use mobivis_gpu::Gpu;
 
 pub(crate) fn run(json: bool) -> Result<()> {
+    if !json {
+        // First, so it prints without a GPU too.
+        match mobivis_io::data_root() {
+            Ok(r) => println!("datasets          {r}"),
+            Err(e) => println!("datasets          none: {e}"),
+        }
+    }
     let gpu = Gpu::from_env()?;
     let c = gpu.capabilities();
     if json {

@@ -30,7 +30,7 @@ use clap::{Parser, Subcommand};
 #[command(name = "mobivis", version, about, long_about = None)]
 #[command(
     after_help = "Environment: MOBIVIS_BACKEND=auto|vulkan|gl|metal|dx12, MOBIVIS_TIER=auto|full|mobile|minimal, \
-MOBIVIS_DATA=folder of the real datasets.\nExit codes: 0 ok, 2 bad input or usage, 1 other failure."
+MOBIVIS_DATA=folder of the real datasets (default: the nearest shared/data in the working folder or a parent).\nExit codes: 0 ok, 2 bad input or usage, 1 other failure."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -39,7 +39,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Print the GPU capability report (adapter, backend, tier, limits, formats).
+    /// Print the GPU capability report (adapter, backend, tier, limits, formats) and the datasets folder.
     Info {
         /// Print JSON instead of a table.
         #[arg(long)]

@@ -15,7 +15,7 @@ use crate::errors::bad;
 #[derive(Debug, Clone, clap::Args)]
 pub(crate) struct ServeArgs {
     /// The data folder: its volumes, DICOM folders, baked .mvol volumes, meshes and baked environments are listed by
-    /// name (clients never send paths; nothing outside it is read). Default: $MOBIVIS_DATA, else the current folder.
+    /// name (clients never send paths; nothing outside it is read). Default: the datasets ($MOBIVIS_DATA, else the nearest shared/data above the current folder), else the current folder.
     #[arg(long, value_name = "DIR")]
     pub(crate) data: Option<PathBuf>,
     /// Address to listen on. The default is loopback: only this machine can connect. To open it on a phone on the
@@ -65,11 +65,10 @@ impl ServeArgs {
         if self.idle_timeout == 0 {
             return Err(bad("--idle-timeout must be at least 1 second"));
         }
-        let data = self
-            .data
-            .clone()
-            .or_else(|| std::env::var_os("MOBIVIS_DATA").map(PathBuf::from))
-            .unwrap_or_else(|| PathBuf::from("."));
+        let data = match &self.data {
+            Some(d) => d.clone(),
+            None => crate::errors::datasets()?.map_or_else(|| PathBuf::from("."), |r| r.path),
+        };
         if !data.is_dir() {
             return Err(bad(format!("{}: --data must be a folder", data.display())));
         }
@@ -130,7 +129,7 @@ pub(crate) fn run(a: &ServeArgs) -> Result<()> {
 /// Options of `mobivis bench remote`.
 #[derive(Debug, Clone, clap::Args)]
 pub(crate) struct BenchRemoteArgs {
-    /// Data folder (default: $MOBIVIS_DATA; without one, a 128³ Shepp–Logan phantom).
+    /// Data folder (default: the datasets, as for `serve`; without them, a 128³ Shepp–Logan phantom).
     #[arg(long, value_name = "DIR")]
     pub(crate) data: Option<PathBuf>,
     /// The dataset to stream (default: cranium_ct where the folder has it, else its first volume).
@@ -167,7 +166,10 @@ pub(crate) fn run_bench(a: &BenchRemoteArgs) -> Result<()> {
     if !(1..=256).contains(&a.max_sessions) {
         return Err(bad(format!("--max-sessions {}: use 1 to 256", a.max_sessions)));
     }
-    let folder = a.data.clone().or_else(|| std::env::var_os("MOBIVIS_DATA").map(PathBuf::from));
+    let folder = match &a.data {
+        Some(d) => Some(d.clone()),
+        None => crate::errors::datasets()?.map(|r| r.path),
+    };
     let (data, phantom) = match folder {
         Some(d) => (d, None),
         None => {

@@ -26,7 +26,8 @@ pub(crate) struct ViewArgs {
     /// Greyscale window LO,HI in voxel values for mip/minip/average (default: the data range).
     #[arg(long, value_name = "LO,HI", allow_hyphen_values = true)]
     pub(crate) window: Option<String>,
-    /// Isosurface value (default: 300 HU for CT, Otsu's threshold otherwise).
+    /// Isosurface value (default: 300 HU for CT, Otsu's threshold otherwise); for minip, the object threshold: the
+    /// minimum is taken from the first to the last sample at or above it (default: -500 HU for CT, Otsu's otherwise).
     #[arg(long, value_name = "VALUE", allow_hyphen_values = true)]
     pub(crate) iso: Option<f32>,
     /// View along a voxel axis: +x, -x, +y, -y, +z or -z (camera on that side).

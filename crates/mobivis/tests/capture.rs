@@ -363,7 +363,9 @@ fn bench_ar_writes_a_run_per_model() {
     assert!(cup["ms_p50"].as_f64().unwrap() > 0.0 && cup["bake_ao_s"].as_f64().unwrap() > 0.0);
     let capture = runs.iter().find(|r| r["name"] == "mobivis/capture").expect("the capture runs");
     assert!(capture["ms_per_frame"].as_f64().unwrap() > 0.0);
-    if data_dir().is_some() {
+    if let Some(d) = common::data_dir_with("meshes") {
+        // The binary names the folder it used: the tests' own.
+        assert!(stderr(&res).contains(&format!("data: {}", d.display())), "{}", stderr(&res));
         for name in ["mobivis/teapot", "mobivis/dragon"] {
             assert!(runs.iter().any(|r| r["name"] == name), "{name} missing");
         }

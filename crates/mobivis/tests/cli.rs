@@ -72,6 +72,82 @@ fn bad_files_exit_2_with_one_line_naming_the_file_and_no_output() {
     assert!(stderr(&o).contains("slice_007.dcm"), "{}", stderr(&o));
 }
 
+/// The binary and the tests find the datasets by one rule: run from a
+/// crate's folder (as `cargo test` runs it) with `MOBIVIS_DATA` unset, the
+/// binary names the folder the library's rule gives for that folder, and a
+/// `MOBIVIS_DATA` that is not a folder is refused, never silently skipped.
+#[test]
+fn the_binary_finds_the_datasets_by_the_tests_rule() {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = Command::new(env!("CARGO_BIN_EXE_mobivis"))
+        .arg("info")
+        .env_remove("MOBIVIS_DATA")
+        .current_dir(here)
+        .output()
+        .unwrap();
+    let first = String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or_default().to_string();
+    let want = match mobivis_io::data_root_from(None, here) {
+        Ok(r) => format!("datasets          {r}"),
+        Err(e) => format!("datasets          none: {e}"),
+    };
+    assert_eq!(first, want);
+    if let Some(d) = data_dir() {
+        // The tests' folder (MOBIVIS_DATA under CI) is the one the binary uses.
+        let out = Command::new(env!("CARGO_BIN_EXE_mobivis")).arg("info").env("MOBIVIS_DATA", &d).output().unwrap();
+        let first = String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or_default().to_string();
+        assert_eq!(first, format!("datasets          {} (from MOBIVIS_DATA)", d.display()));
+    }
+    let wrong = scratch("no-such-datasets");
+    let res = Command::new(env!("CARGO_BIN_EXE_mobivis"))
+        .args(["bench", "volume", "--frames", "1"])
+        .env("MOBIVIS_DATA", wrong.join("missing"))
+        .output()
+        .unwrap();
+    let e = stderr(&res);
+    assert_eq!(res.status.code(), Some(2), "{e}");
+    assert!(e.contains("MOBIVIS_DATA=") && e.contains("not a folder"), "{e}");
+}
+
+/// `bake env` gives the same SH9 at every `--size`: the manifest's
+/// coefficients at 16, 64 and 512 against the source's own projection (the
+/// library's, itself checked against a sub-pixel integration). Before, SH9
+/// came from the cube of that size: 4.5 % (16), 3.1 % (64), 0.5 % (512) of
+/// band 0 off on this map.
+#[test]
+fn bake_env_sh9_does_not_depend_on_the_size() {
+    let dir = scratch("bake-env-sizes");
+    let img = mobivis_data::synthetic::suns_panorama();
+    let src = dir.join("suns.exr");
+    mobivis_io::write_exr_rgb(&src, &img).unwrap();
+    let want = mobivis_bake::env::project_sh9_equirect(&img);
+    for size in ["16", "64", "512"] {
+        let out = dir.join(format!("env-{size}"));
+        let res = mobivis(&[
+            "bake",
+            "env",
+            src.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--size",
+            size,
+            "--cpu",
+            "--no-ggx",
+        ]);
+        assert!(res.status.success(), "{}", stderr(&res));
+        let m: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("manifest.json")).unwrap()).unwrap();
+        let sh = m["sh9"].as_array().unwrap();
+        let mut worst = 0.0f64;
+        for (i, c) in sh.iter().enumerate() {
+            for k in 0..3 {
+                let got = c[k].as_f64().unwrap();
+                worst = worst.max((got - want.coeffs[i][k] as f64).abs() / want.coeffs[0][k] as f64);
+            }
+        }
+        // Measured 0 (the same f32 values; the EXR holds f32).
+        assert!(worst < 1e-5, "--size {size}: SH9 off by {:.4} % of band 0", worst * 100.0);
+    }
+}
+
 #[test]
 fn bad_options_exit_2() {
     let dir = scratch("opts");
@@ -280,6 +356,27 @@ fn demo_renders_every_mode_of_both_datasets() {
         let mip = read_png(&dir.join(format!("{ds}-mip.png")));
         assert!(mip.get_pixel(24, 20)[0] > 50, "{ds}: MIP centre is dark");
     }
+    // Every image the demo writes shows something: at least 1 % of its
+    // pixels differ from its most common colour (MinIP of the head phantom
+    // was one black frame while its minimum met the background).
+    let mut pngs = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "png") {
+            continue;
+        }
+        let img = read_png(&p);
+        let mut counts = std::collections::HashMap::new();
+        for px in img.pixels() {
+            *counts.entry(px.0).or_insert(0usize) += 1;
+        }
+        let most = counts.values().copied().max().unwrap_or(0);
+        let n = img.pixels().len();
+        let other = n - most;
+        assert!(other * 100 >= n, "{}: {other} of {n} pixels differ from its main colour", p.display());
+        pngs += 1;
+    }
+    assert!(pngs >= 20, "the demo wrote {pngs} images");
     // The AO showcase: the reference and every algorithm, each with its error.
     for name in ["reference", "crytek", "alchemy", "hbao", "sc2", "gtao"] {
         let img = read_png(&dir.join(format!("ao-spheres-{name}.png")));

@@ -984,13 +984,11 @@ pub fn resample_equirect(img: &HdrImage, w: u32, h: u32) -> HdrImage {
 /// How far the SH9 irradiance of `a` is from that of `b`: over 256
 /// directions of a Fibonacci sphere, the largest and the RMS of
 /// `|E_a − E_b|`, relative to the mean of `E_b` (luminance; both maps
-/// projected through a 64² cube). Relative to the mean, not to each
+/// projected from their own pixels). Relative to the mean, not to each
 /// direction's `E_b`: under a sun the nine coefficients ring down to
 /// almost zero on the far side, where a per-direction ratio means nothing.
 pub fn irradiance_error(a: &HdrImage, b: &HdrImage) -> (f32, f32) {
-    let sh = |img: &HdrImage| {
-        crate::env::irradiance_sh9(&crate::env::project_sh9(&crate::env::equirect_to_cubemap(img, 64)))
-    };
+    let sh = |img: &HdrImage| crate::env::irradiance_sh9(&crate::env::project_sh9_equirect(img));
     let (ea, eb) = (sh(a), sh(b));
     let n = 256;
     let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());

@@ -10,8 +10,8 @@
 //!
 //! | step | functions |
 //! |---|---|
-//! | conversions | [`equirect_to_cubemap`], [`cubemap_to_equirect`], [`build_mips`] |
-//! | diffuse SH9 | [`project_sh9`], [`irradiance_sh9`], [`eval_irradiance`], [`window_sh9`], [`bake_irradiance_sh9`], [`min_irradiance`] |
+//! | conversions (area-preserving) | [`equirect_to_cubemap`], [`cubemap_resample`], [`cubemap_to_equirect`], [`build_mips`] |
+//! | diffuse SH9 | [`project_sh9`], [`project_sh9_equirect`], [`irradiance_sh9`], [`eval_irradiance`], [`window_sh9`], [`bake_irradiance_sh9`], [`min_irradiance`] |
 //! | brute-force references | [`lambert_irradiance`], [`phong_lobes`] |
 //! | specular split sum | [`ggx_prefilter`] ([`GgxMode::Fis`] or [`GgxMode::Reference`]), [`dfg_lut`] |
 //!
@@ -27,19 +27,26 @@ mod prefilter;
 mod sh;
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_sizes;
 
 pub use brute::{lambert_irradiance, lambert_irradiance_with, phong_lobes, phong_lobes_with, phong_source_size};
+#[cfg(test)]
+use convert::equirect_gather;
 pub(crate) use convert::equirect_sample;
 pub use convert::{
-    build_mips, cubemap_mean, cubemap_to_equirect, equirect_mean, equirect_supersample, equirect_to_cubemap,
-    equirect_to_cubemap_with,
+    BRIGHT_OVER_MEAN, build_mips, cubemap_mean, cubemap_resample, cubemap_to_equirect, equirect_mean,
+    equirect_supersample, equirect_to_cubemap, equirect_to_cubemap_with,
 };
 pub use dfg::{dfg_lut, dfg_texel};
 pub use mobivis_data::env::brute_force_side;
+pub use mobivis_data::env::{ggx_lobe_integral, ggx_output_supersample};
+#[cfg(test)]
+pub(crate) use prefilter::build_level_supersampled;
 pub use prefilter::{fis_lod, ggx_prefilter, ggx_prefilter_with, ggx_roughness, hammersley, split_lights};
 pub use sh::{
     IRRADIANCE_BAND_FACTORS, bake_irradiance_sh9, eval_irradiance, irradiance_sh9, min_irradiance, project_sh9,
-    sinc4_window, window_sh9,
+    project_sh9_equirect, sinc4_window, window_sh9,
 };
 
 use glam::Vec3;

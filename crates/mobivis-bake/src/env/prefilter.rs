@@ -2,11 +2,41 @@
 //! with filtered importance sampling (Křivánek & Colbert 2008).
 
 use glam::Vec3;
-use mobivis_data::env::{Cubemap, EnvLight, Face, MAX_ENV_LIGHTS, brute_force_side, extract_lights};
+use mobivis_data::env::{
+    Cubemap, EnvLight, Face, MAX_ENV_LIGHTS, brute_force_side, extract_lights, ggx_lobe_integral,
+    ggx_output_supersample,
+};
 
 use super::{SourceTexels, build_mips};
 
+use super::convert::face_rect_solid_angle;
 use super::{EnvBakeOptions, GgxMode, build_level, sample_lod, texel_dir, with_full_mips};
+
+/// Level of side `n` whose texel `(x, y)` of `face` is the solid-angle-weighted
+/// mean of `f` at `k × k` sub-directions across the texel.
+pub(crate) fn build_level_supersampled(n: u32, k: u32, f: impl Fn(Vec3) -> [f32; 3] + Sync) -> [Vec<[f32; 3]>; 6] {
+    if k <= 1 {
+        return build_level(n, |face, x, y| f(texel_dir(face, x, y, n)));
+    }
+    let edge = |i: f64| 2.0 * i / (n * k) as f64 - 1.0;
+    build_level(n, |face, x, y| {
+        let mut acc = [0.0f64; 3];
+        let mut wsum = 0.0f64;
+        for j in 0..k {
+            for i in 0..k {
+                let (sx, sy) = ((x * k + i) as f64, (y * k + j) as f64);
+                let w = face_rect_solid_angle(edge(sx), edge(sy), edge(sx + 1.0), edge(sy + 1.0));
+                let d = texel_dir(face, x * k + i, y * k + j, n * k);
+                let v = f(d);
+                for c in 0..3 {
+                    acc[c] += v[c] as f64 * w;
+                }
+                wsum += w;
+            }
+        }
+        acc.map(|a| (a / wsum) as f32)
+    })
+}
 
 /// Point `i` of the `n`-point Hammersley set: `(i / n, radical_inverse₂(i))`,
 /// both in `[0, 1)`.
@@ -158,7 +188,8 @@ pub fn ggx_prefilter_with(cube: &Cubemap, size: u32, mips: usize, samples: u32, 
             let k = (src_size / side).ilog2() as usize;
             let texels = SourceTexels::new(&src, k);
             let a2 = roughness.powi(4);
-            levels.push(build_level(n, |face, x, y| brute_force_texel(&texels, a2, texel_dir(face, x, y, n))));
+            let sub = ggx_output_supersample(roughness, n);
+            levels.push(build_level_supersampled(n, sub, |d| brute_force_texel(&texels, a2, d)));
             continue;
         }
         let taps = taps(roughness, samples.max(1), src_size, opts.ggx_mode);
@@ -168,8 +199,9 @@ pub fn ggx_prefilter_with(cube: &Cubemap, size: u32, mips: usize, samples: u32, 
             None => (&src, &[]),
         };
         let a2 = roughness.powi(4);
-        levels.push(build_level(n, |face, x, y| {
-            let nrm = texel_dir(face, x, y, n);
+        let w_total = ggx_lobe_integral(a2) as f64;
+        let sub = ggx_output_supersample(roughness, n);
+        levels.push(build_level_supersampled(n, sub, |nrm| {
             let up = if nrm.z.abs() < 0.999 { Vec3::Z } else { Vec3::X };
             let t = up.cross(nrm).normalize();
             let b = nrm.cross(t);
@@ -187,8 +219,8 @@ pub fn ggx_prefilter_with(cube: &Cubemap, size: u32, mips: usize, samples: u32, 
             if wsum <= 0.0 {
                 return sample_lod(&src, 0.0, nrm);
             }
-            // ∫ D max(0, n·ω) dω = 4 · E[n·l] under the normalized pdf D/4.
-            let w_total = 4.0 * wsum / samples.max(1) as f64;
+            // The lights, exactly, over ∫ D max(0, n·ω) dω itself (not its
+            // estimate from the taps, which varies with their number).
             let mut out = acc.map(|a| a / wsum);
             for light in lights {
                 let ndl = nrm.dot(light.dir);

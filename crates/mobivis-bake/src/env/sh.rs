@@ -64,6 +64,47 @@ pub fn project_sh9(cube: &Cubemap) -> Sh9 {
     Sh9 { coeffs: sum.map(|c| c.map(|v| v as f32)) }
 }
 
+/// Radiance SH9 of an equirectangular image, projected from its own pixels
+/// (not from a resampled cube, whose size would then change the result):
+/// `L_lm = Σ_pixels L · Y_lm(ω_p) · Ω_p`, with `Ω_p = 2π/W·(cos θ₀ − cos θ₁)`
+/// the exact solid angle of the pixel's latitude band and `ω_p` its centre
+/// of solid angle (longitude at the pixel's centre, `cos θ` the band's mean).
+/// Rayon over rows, summed in f64 in row order (deterministic).
+pub fn project_sh9_equirect(img: &mobivis_data::HdrImage) -> Sh9 {
+    let (w, h) = (img.width(), img.height());
+    let pi = std::f64::consts::PI;
+    let rows: Vec<[[f64; 3]; 9]> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let (ca, cb) = ((pi * y as f64 / h as f64).cos(), (pi * (y + 1) as f64 / h as f64).cos());
+            let omega = std::f64::consts::TAU / w as f64 * (ca - cb);
+            let cos_c = 0.5 * (ca + cb);
+            let sin_c = (1.0 - cos_c * cos_c).max(0.0).sqrt();
+            let mut acc = [[0.0f64; 3]; 9];
+            for (x, l) in img.pixels()[(y * w) as usize..((y + 1) * w) as usize].iter().enumerate() {
+                let phi = ((x as f64 + 0.5) / w as f64 - 0.5) * std::f64::consts::TAU;
+                let d = Vec3::new((sin_c * phi.sin()) as f32, cos_c as f32, (-sin_c * phi.cos()) as f32);
+                for (a, bi) in acc.iter_mut().zip(sh9_basis(d)) {
+                    let bw = bi as f64 * omega;
+                    for c in 0..3 {
+                        a[c] += l[c] as f64 * bw;
+                    }
+                }
+            }
+            acc
+        })
+        .collect();
+    let mut sum = [[0.0f64; 3]; 9];
+    for row in &rows {
+        for (s, r) in sum.iter_mut().zip(row) {
+            for c in 0..3 {
+                s[c] += r[c];
+            }
+        }
+    }
+    Sh9 { coeffs: sum.map(|c| c.map(|v| v as f32)) }
+}
+
 /// Irradiance SH9 of a radiance SH9: each coefficient times its band factor
 /// ([`IRRADIANCE_BAND_FACTORS`]). Evaluate it with [`Sh9::eval`]; a constant
 /// radiance `L` gives `E = π·L` in every direction (white furnace). No window.

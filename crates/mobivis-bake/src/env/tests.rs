@@ -210,7 +210,7 @@ fn supersampling_keeps_a_small_sun() {
 }
 
 #[test]
-fn mips_are_means_of_their_children() {
+fn mips_are_solid_angle_weighted_means_of_their_children() {
     let cube = Cubemap::from_fn(16, smooth);
     let mips = build_mips(&cube);
     assert_eq!(mips.mip_count(), 5);
@@ -221,11 +221,13 @@ fn mips_are_means_of_their_children() {
             let (p, ch) = (mips.face(m, f), mips.face(m - 1, f));
             for y in 0..n {
                 for x in 0..n {
-                    let kids = [ch[2 * y * c + 2 * x], ch[2 * y * c + 2 * x + 1], ch[(2 * y + 1) * c + 2 * x]];
-                    let k4 = ch[(2 * y + 1) * c + 2 * x + 1];
+                    // The solid-angle-weighted mean of the four children.
+                    let kids = [(2 * x, 2 * y), (2 * x + 1, 2 * y), (2 * x, 2 * y + 1), (2 * x + 1, 2 * y + 1)];
+                    let om = |(i, j): (usize, usize)| texel_solid_angle(i as u32, j as u32, c as u32) as f64;
+                    let wsum: f64 = kids.iter().map(|&k| om(k)).sum();
                     for k in 0..3 {
-                        let mean = (kids[0][k] + kids[1][k] + kids[2][k] + k4[k]) / 4.0;
-                        assert!((p[y * n + x][k] - mean).abs() <= 1e-6 * mean.abs().max(1.0), "mip {m}");
+                        let mean = kids.iter().map(|&(i, j)| ch[j * c + i][k] as f64 * om((i, j))).sum::<f64>() / wsum;
+                        assert!((p[y * n + x][k] as f64 - mean).abs() <= 1e-6 * mean.abs().max(1.0), "mip {m}");
                     }
                 }
             }
@@ -312,7 +314,10 @@ fn ggx_reference_is_tight() {
     let reference = ggx_prefilter_with(&src, size, mips, 4096, &opts);
     for m in 1..mips {
         let n = reference.level_size(m);
-        let brute = cube_from_dirs(n, |r| ggx_brute(&src, r, ggx_roughness(m, mips)));
+        // Each texel is its mean over its solid angle, at the bake's sub-directions.
+        let rough = ggx_roughness(m, mips);
+        let level = build_level_supersampled(n, ggx_output_supersample(rough, n), |r| ggx_brute(&src, r, rough));
+        let brute = Cubemap::from_levels(n, vec![level]).unwrap();
         let e = rel_rmse(&reference, m, &brute, 0);
         println!("GGX mip {m}: reference (4096 samples) vs kernel brute force, relative RMSE {:.3} %", e * 100.0);
         assert!(e <= 0.005, "mip {m}: {e}");

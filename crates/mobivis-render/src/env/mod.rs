@@ -5,7 +5,7 @@
 //! are in `mobivis_bake::env`.
 
 use bytemuck::{Pod, Zeroable};
-use mobivis_data::env::{EnvLight, MAX_ENV_LIGHTS, brute_force_side};
+use mobivis_data::env::{EnvLight, MAX_ENV_LIGHTS, brute_force_side, ggx_lobe_integral, ggx_output_supersample};
 use mobivis_data::{Cubemap, Face};
 use mobivis_gpu::{Gpu, GpuError, read_texture_region, wgpu};
 
@@ -29,7 +29,8 @@ struct Params {
     inv_size: f32,
     exponents: [f32; 4],
     n_lights: u32,
-    _pad: [u32; 3],
+    light_norm: f32,
+    _pad: [u32; 2],
 }
 
 /// A cubemap on the GPU (RGBA16F, with its mip chain), ready to sample.
@@ -351,7 +352,8 @@ impl EnvPrefilter {
             inv_size: 1.0 / size as f32,
             exponents: exps,
             n_lights: src.n_lights,
-            _pad: [0; 3],
+            light_norm: 1.0,
+            _pad: [0; 2],
         }
     }
 
@@ -367,18 +369,38 @@ impl EnvPrefilter {
     ) -> Result<Cubemap, GpuError> {
         let mips = mips.clamp(1, size.max(1).ilog2() + 1);
         let out = FaceTargets::new(gpu, "ggx prefiltered face", size, mips)?;
+        let mut fine = Vec::new();
         for m in 0..mips {
             let roughness = if mips > 1 { m as f32 / (mips - 1) as f32 } else { 0.0 };
             let s = (size >> m).max(1);
+            // A level whose lobe is narrower than its texels is drawn `sub`
+            // times finer and each texel made the mean over its solid angle
+            // (the CPU twin's rule), in short fragments.
+            let sub = ggx_output_supersample(roughness, s);
+            let fine_target =
+                if sub > 1 { Some(FaceTargets::new(gpu, "ggx prefiltered face (fine)", s * sub, 1)?) } else { None };
             for face in Face::ALL {
-                let view = out.view(m, face);
-                let mut params = Self::params(src, face, s, samples, 0, roughness, [0.0; 4]);
+                let (view, side) = match &fine_target {
+                    Some(t) => (t.view(0, face), s * sub),
+                    None => (out.view(m, face), s),
+                };
+                let mut params = Self::params(src, face, side, samples, 0, roughness, [0.0; 4]);
                 params.bf_side = brute_force_side(roughness, samples, src.size).unwrap_or(0);
+                params.light_norm = ggx_lobe_integral(roughness.powi(4));
                 self.draw(gpu, src, params, &[view], &self.single)?;
+            }
+            if let Some(t) = fine_target {
+                let c = read_cube(gpu, &t, s * sub, 1)?;
+                fine.push((m, block_means(&c, s, sub)));
             }
         }
         gpu.check("ggx prefilter")?;
-        read_cube(gpu, &out, size, mips)
+        let cube = read_cube(gpu, &out, size, mips)?;
+        let mut levels = cube.levels().to_vec();
+        for (m, level) in fine {
+            levels[m as usize] = level;
+        }
+        Cubemap::from_levels(size, levels).map_err(|e| GpuError::Readback(e.to_string()))
     }
 
     /// The Lambert irradiance cubemap: an exact sum over the source mip of
@@ -450,6 +472,33 @@ fn target_2d(gpu: &Gpu, label: &str, size: u32, mips: u32) -> Result<wgpu::Textu
 
 /// Render targets of a prefiltered cube: one 2D texture per face, each with
 /// its mips (plain 2D targets render the same on every backend).
+/// Level 0 of `fine` (side `side · k`) reduced to side `side`: each texel the
+/// mean of its `k × k` fine texels weighted by their exact solid angles.
+fn block_means(fine: &Cubemap, side: u32, k: u32) -> [Vec<[f32; 3]>; 6] {
+    let n = side * k;
+    Face::ALL.map(|face| {
+        let t = fine.face(0, face);
+        (0..side * side)
+            .map(|i| {
+                let (x, y) = (i % side, i / side);
+                let (mut acc, mut w) = ([0.0f64; 3], 0.0f64);
+                for j in 0..k {
+                    for q in 0..k {
+                        let (fx, fy) = (x * k + q, y * k + j);
+                        let om = mobivis_data::env::texel_solid_angle(fx, fy, n) as f64;
+                        let v = t[(fy * n + fx) as usize];
+                        for c in 0..3 {
+                            acc[c] += v[c] as f64 * om;
+                        }
+                        w += om;
+                    }
+                }
+                acc.map(|a| (a / w) as f32)
+            })
+            .collect()
+    })
+}
+
 struct FaceTargets([wgpu::Texture; 6]);
 
 impl FaceTargets {

@@ -18,9 +18,9 @@ struct Params {
     inv_size: f32,    // 1 / side of the target
     exponents: vec4f, // Phong exponents of targets 0..3
     n_lights: u32,    // bright texels taken out of `residual` (mobivis_data::env::extract_lights)
+    light_norm: f32,  // GGX: ∫ D max(0, n·ω) dω (mobivis_data::env::ggx_lobe_integral)
     _pad0: u32,
     _pad1: u32,
-    _pad2: u32,
 };
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -158,8 +158,8 @@ fn ggx(n: vec3f) -> vec3f {
     if (weight <= 0.0) {
         return textureSampleLevel(src, src_sampler, n, 0.0).rgb;
     }
-    // The lights, exactly: ∫ D max(0, n·ω) dω = 4 · E[n·l] under the pdf D/4.
-    let w_total = 4.0 * weight / f32(p.samples);
+    // The lights, exactly, over ∫ D max(0, n·ω) dω itself.
+    let w_total = p.light_norm;
     var lit = vec3f(0.0);
     for (var i = 0u; i < p.n_lights; i++) {
         let dir = lights[2u * i].xyz;

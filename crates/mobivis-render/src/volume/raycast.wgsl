@@ -29,7 +29,7 @@ struct Params {
     texel: vec4f,      // xyz 1 / dims
     spacing: vec4f,    // xyz spacing, w = gradient epsilon
     value: vec4f,      // x scale, y offset (value = texel * x + y), z LUT lo, w LUT 1/(hi - lo)
-    window: vec4f,     // x lo, y 1/(hi - lo), z iso value
+    window: vec4f,     // x lo, y 1/(hi - lo), z iso value (MinIP: the object threshold)
     light: vec4f,      // ambient, diffuse, specular, shininess
     iso_color: vec4f,  // rgb
     flags: vec4u,      // x mode, y jitter, z shade, w max samples
@@ -483,15 +483,29 @@ fn fs_main(@builtin(position) frag: vec4f) -> @location(0) vec4f {
     } else if (mode == 2u) {
         acc = 3.0e38;
     }
+    // MinIP: the minimum between the first and the last sample inside the
+    // object (at or above window.z); `run` holds the samples since the last
+    // one inside (the CPU twin's rule).
+    var run = 3.0e38;
+    var inside = false;
     for (var k = kr.x; k < kr.y; k++) {
         let v = value_at(origin + dir * (t0 + (f32(k) + j) * step));
         if (mode == 1u) {
             acc = max(acc, v);
         } else if (mode == 2u) {
-            acc = min(acc, v);
+            if (v >= p.window.z) {
+                acc = min(acc, min(run, v));
+                run = 3.0e38;
+                inside = true;
+            } else if (inside) {
+                run = min(run, v);
+            }
         } else {
             acc += v;
         }
+    }
+    if (mode == 2u && !inside) {
+        return miss;
     }
     if (mode == 3u) {
         acc /= f32(kr.y - kr.x);

@@ -12,8 +12,10 @@
 //!
 //! Composite blends premultiplied colour back to front with the opacity
 //! corrected to the distance between slices along each pixel's ray; MIP and
-//! MinIP use the blend's max and min. Average and isosurface need the ray
-//! caster. [`SliceRenderer::mpr`] renders one plane with a grey window.
+//! MinIP use the blend's max and min — for MinIP the plain minimum over the
+//! box (the ray caster's MinIP with no object threshold: the threshold
+//! needs each ray's first and last sample inside the object, which a blend
+//! cannot know). Average and isosurface need the ray caster. [`SliceRenderer::mpr`] renders one plane with a grey window.
 
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;

@@ -6,15 +6,5 @@ use std::path::PathBuf;
 /// holds the folder `sub` (`meshes`, `volumes`); `None` prints that the real
 /// data was skipped, and under `CI=true` a missing folder is a failure.
 pub(crate) fn data_dir(sub: &str) -> Option<PathBuf> {
-    let dir = std::env::var_os("MOBIVIS_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")));
-    if dir.join(sub).is_dir() {
-        return Some(dir);
-    }
-    if std::env::var("CI").as_deref() == Ok("true") {
-        panic!("MOBIVIS_DATA not found at {} (required when CI=true)", dir.display());
-    }
-    println!("skipped the real {sub}: MOBIVIS_DATA not found");
-    None
+    mobivis_io::test_data(sub).map(|r| r.path)
 }

@@ -2,7 +2,7 @@
 
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Output};
 
 /// Runs the binary with `args`.
@@ -21,15 +21,7 @@ pub(crate) fn scratch_in(group: &str, name: &str) -> PathBuf {
 /// The real datasets (holding `sub`), or `None` (skipped) — but under CI
 /// they must be there.
 pub(crate) fn data_dir_with(sub: &str) -> Option<PathBuf> {
-    let p = std::env::var_os("MOBIVIS_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"));
-    if p.join(sub).is_dir() {
-        return Some(p);
-    }
-    assert!(std::env::var("CI").map_or(true, |v| v != "true"), "CI=true but MOBIVIS_DATA ({}) is missing", p.display());
-    eprintln!("skipped: MOBIVIS_DATA not found at {}", p.display());
-    None
+    mobivis_io::test_data(sub).map(|r| r.path)
 }
 
 /// The process's standard error as text.
