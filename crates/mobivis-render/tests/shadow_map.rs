@@ -121,3 +121,143 @@ fn a_light_inside_its_casters_is_refused() {
     let bad = ShadowMapSettings { size: 256, filter: ShadowFilter::Pcf { kernel: 4 }, casters: vec![0] };
     assert!(r.set_shadow_map(&gpu, Some(&bad)).is_err(), "an even PCF kernel is refused");
 }
+
+/// No light leaks along the seams where walls meet walls, the floor and the
+/// ceiling: within 2 pixels of a seam (a neighbour on another plane), no
+/// pixel is brighter than the ray-traced visibility by more than 0.1, for
+/// PCF, PCSS and the hybrid, in the room and the gallery. (The demo's
+/// room-pcf.png and room-pcss.png showed rows of bright dots there: the
+/// taps past a seam compared the receiver's plane, extended in front of
+/// the wall it meets, with that wall.)
+///
+/// Not fixed yet (issue 22, item 4), so off by default: measured here at
+/// 256×160 the brightest excess is 0.30 (room, PCSS), 0.21 (gallery, PCF)
+/// and 0.12 (gallery, hybrid); at the demo's 640×400, 0.26 / 0.42 (room PCF
+/// / PCSS) and 0.38 (gallery PCF). A 1×1 PCF does not leak: the wide
+/// kernels' taps do. Leaving out the taps where the light sees nothing
+/// (past the room's outline) halves the room's PCF leak but breaks the
+/// hybrid, whose map holds only what moves; leaving out the taps whose
+/// texel lies well behind the receiver's plane breaks PCSS's penumbrae
+/// (0.028 → 0.17 against the area light). Run it with
+/// `cargo test -p mobivis-render --test shadow_map -- --ignored`.
+#[test]
+#[ignore = "issue 22 item 4: the seam leaks are measured, not fixed yet"]
+fn no_light_leaks_along_the_seams() {
+    let Some(gpu) = test_gpu() else { return };
+    let gallery = mobivis_data::synthetic::shadow_gallery();
+    let room = mobivis_data::synthetic::shadow_room(true, false);
+    // `render room`'s camera: from near the +Z wall towards the −Z one.
+    let view_of = |r: &mobivis_data::synthetic::ShadowRoom| {
+        let (lo, hi) = r.bbox;
+        let (size, centre) = (hi - lo, 0.5 * (lo + hi));
+        mobivis_render::scene::SceneView {
+            eye: centre + Vec3::new(0.1 * size.x, 0.1 * size.y, 0.42 * size.z),
+            target: centre + Vec3::new(0.0, -0.25 * size.y, -0.3 * size.z),
+            up: Vec3::Y,
+            fov_y_deg: 60.0,
+            near: 0.05,
+            far: 100.0,
+        }
+    };
+    let (room_view, gallery_view) = (view_of(&room), view_of(&gallery));
+    // Finer than the other tests: a leak is a line of one or two pixels.
+    const W: u32 = 256;
+    const H: u32 = 160;
+    let mut report = Vec::new();
+    for (name, r, view) in [("room", &room, room_view), ("gallery", &gallery, gallery_view)] {
+        let mut scene = r.statics.clone();
+        let first_dynamic = scene.meshes.len();
+        scene.meshes.extend(r.dynamics.iter().cloned());
+        let camera = mobivis_bake::local_cubemap::RoomView {
+            eye: view.eye,
+            target: view.target,
+            fov_y_deg: view.fov_y_deg,
+            light: r.light,
+            light_radius: r.light_radius,
+            intensity: 0.0,
+            ambient: 0.0,
+        };
+        let tracer = SceneTracer::new(&r.statics, &r.dynamics);
+        let occ = occluders(&r.statics, &r.dynamics);
+        let rays: Vec<Vec3> = camera.pixel_rays(W, H);
+        let hits: Vec<_> = rays.iter().map(|&d| tracer.hit(view.eye, d, f32::INFINITY)).collect();
+        let normal = |i: usize| hits[i].map(|h| h.normal);
+        // Seams: a pixel on a plane with a neighbour on another plane within
+        // 3 pixels (the ones right at the edge, whose centre may fall on
+        // either plane on the GPU and the CPU, are left out).
+        let near_other = |i: usize, r: i64, same: f32| -> bool {
+            let Some(n) = normal(i) else { return false };
+            let (x, y) = ((i % W as usize) as i64, (i / W as usize) as i64);
+            (-r..=r).any(|dy| {
+                (-r..=r).any(|dx| {
+                    let (u, v) = (x + dx, y + dy);
+                    (0..W as i64).contains(&u)
+                        && (0..H as i64).contains(&v)
+                        && normal((v * W as i64 + u) as usize).is_none_or(|m| m.dot(n) < same)
+                })
+            })
+        };
+        // On a plane (its neighbours share its normal: not the ball), near another.
+        let seam = |i: usize| near_other(i, 3, 0.9) && !near_other(i, 1, 0.9999);
+        // The brightest the light really makes it near each pixel: the
+        // larger of the point light's and the area light's visibility, the
+        // largest within 2 pixels — so a filter's penumbra of another shape
+        // (PCF's is the point light's, blurred) is not a leak, and light
+        // where the true light leaves everything near dark is.
+        let mut truth = vec![None; rays.len()];
+        for (i, d) in rays.iter().enumerate() {
+            let Some(h) = hits[i] else { continue };
+            let p = view.eye + h.t * *d;
+            if h.normal.dot(r.light - p) > 0.0 {
+                let hard = area_light_visibility(&occ, p, h.normal, r.light, 1e-4, 1);
+                let soft = area_light_visibility(&occ, p, h.normal, r.light, r.light_radius, 256);
+                truth[i] = Some(hard.max(soft));
+            }
+        }
+        let mut want = vec![None; rays.len()];
+        let mut seams = 0;
+        for i in 0..rays.len() {
+            if truth[i].is_none() || !seam(i) {
+                continue;
+            }
+            let (x, y) = ((i % W as usize) as i64, (i / W as usize) as i64);
+            let mut m = 0.0f32;
+            for v in (y - 2).max(0)..=(y + 2).min(H as i64 - 1) {
+                for u in (x - 2).max(0)..=(x + 2).min(W as i64 - 1) {
+                    m = m.max(truth[(v * W as i64 + u) as usize].unwrap_or(0.0));
+                }
+            }
+            want[i] = Some(m);
+            seams += 1;
+        }
+        assert!(seams > 200, "{name}: {seams} seam pixels face the light");
+        let points = [PointLight { position: r.light, intensity: Vec3::ONE, radius: r.light_radius }];
+        let frame = SceneFrame { view, lights: &[], points: &points, tonemap: ToneMap::None, exposure: 1.0 };
+        let deferred = ShadingPath::Deferred { layout: GBufferLayout::Metallic128, normals: NormalEncoding::Oct };
+        let all: Vec<usize> = (0..scene.meshes.len()).collect();
+        let moving: Vec<usize> = (first_dynamic..scene.meshes.len()).collect();
+        for (method, filter, casters, cube) in [
+            ("pcf", ShadowFilter::PCF5, &all, false),
+            ("pcss", ShadowFilter::PCSS, &all, false),
+            ("hybrid", ShadowFilter::PCSS, &moving, true),
+        ] {
+            let mut rr = SceneRenderer::new(&gpu, &scene, None).unwrap();
+            rr.set_visibility_output(true);
+            if cube {
+                rr.set_local_cubemap(&gpu, &bake_local_cubemap(&r.statics, r.capture, r.bbox, 64)).unwrap();
+            }
+            let s = ShadowMapSettings { size: 1024, filter, casters: casters.clone() };
+            rr.set_shadow_map(&gpu, Some(&s)).unwrap();
+            let pipes = rr.pipelines(&gpu, deferred).unwrap();
+            let px = rr.render(&gpu, &pipes, &frame, W, H).unwrap();
+            let excess: Vec<f32> =
+                want.iter().enumerate().filter_map(|(i, w)| w.map(|w| srgb_to_linear(px[4 * i]) - w)).collect();
+            let worst = excess.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let over = excess.iter().filter(|&&e| e > 0.1).count();
+            println!("{name} {method}: {seams} seam pixels, brightest excess {worst:.3}, {over} over 0.1");
+            report.push((format!("{name} {method}"), worst, over));
+        }
+    }
+    let bad: Vec<_> = report.iter().filter(|(_, w, _)| *w > 0.1).collect();
+    assert!(bad.is_empty(), "light leaks along seams: {bad:?}");
+}
