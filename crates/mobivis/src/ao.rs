@@ -293,6 +293,10 @@ pub(crate) struct BenchAoArgs {
     /// Resolution of the optimized and progressive runs: full, half or quarter (default: their presets').
     #[arg(long)]
     pub(crate) res: Option<String>,
+    /// A coverage sweep: for each percentage (of the frame's pixels the model covers, e.g. 5,20,60) the camera's
+    /// distance that gives it (same azimuth and elevation), and every run there, named `ALGO/VARIANT@N%`.
+    #[arg(long, value_name = "PCT,...")]
+    pub(crate) coverage: Option<String>,
     /// The bench JSON: to this file, or to stdout when no file is given.
     #[arg(long, value_name = "OUT.json", num_args = 0..=1)]
     pub(crate) json: Option<Option<PathBuf>>,
@@ -303,6 +307,150 @@ struct Measured {
     input_ms: Vec<f64>,
     error: AccessError,
     values: Vec<f32>,
+}
+
+/// The camera distance (a multiple of the one that fits the model, as
+/// `--camera`'s DIST) at which the model covers the fraction `want` of a
+/// `w × h` frame from azimuth `az` and elevation `el` — bisection on the
+/// GPU's coverage count, which falls as the camera backs off — and the
+/// coverage reached there.
+#[allow(clippy::too_many_arguments)]
+fn distance_for_coverage(
+    gpu: &Gpu,
+    renderer: &SceneRenderer,
+    bounds: &mobivis_data::mesh::Aabb,
+    az: f32,
+    el: f32,
+    want: f64,
+    w: u32,
+    h: u32,
+) -> Result<(f32, f64)> {
+    let cov = |d: f32| -> Result<f64> {
+        let c = renderer.coverage(gpu, &SceneView::orbit(bounds, az, el, d), w, h)?;
+        Ok(c.covered as f64 / c.pixels().max(1) as f64)
+    };
+    let (mut lo, mut hi) = (0.2f32, 50.0f32);
+    for _ in 0..20 {
+        let mid = (lo * hi).sqrt();
+        if cov(mid)? > want { lo = mid } else { hi = mid }
+    }
+    let d = (lo * hi).sqrt();
+    Ok((d, cov(d)?))
+}
+
+/// What the runs of one view share.
+struct ViewRuns<'a, F: Fn(String)> {
+    a: &'a BenchAoArgs,
+    algos: &'a [AoAlgorithm],
+    res: Option<AoResolution>,
+    radius: f32,
+    suffix: &'a str,
+    coverage: f64,
+    say: &'a F,
+}
+
+/// The runs' JSON, the filters' comparisons, and the smallest speed-ups of
+/// the optimized and progressive forms over the naive one.
+type ViewResult = (Vec<serde_json::Value>, Vec<serde_json::Value>, (f64, f64));
+
+/// Every algorithm's naive, optimized and progressive runs at one view:
+/// their JSON, the filters' comparisons, and the smallest speed-ups of the
+/// optimized and progressive forms over the naive one.
+fn bench_view<F: Fn(String)>(
+    bench: &BenchFrame<'_>,
+    c: &ViewRuns<'_, F>,
+) -> Result<ViewResult> {
+    let (a, say, gpu, renderer, target, reference) =
+        (c.a, c.say, bench.gpu, bench.renderer, bench.target, bench.reference);
+    let (res, suffix) = (c.res, c.suffix);
+    let mut runs = Vec::new();
+    let mut filters = Vec::new();
+    let mut worst = (f64::INFINITY, f64::INFINITY);
+    say(format!(
+        "{:<24} {:>9} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9}",
+        "run", "AO ms p50", "AO ms p95", "input ms", "speed-up", "faster %", "PSNR dB", "MSE"
+    ));
+    for &algo in c.algos {
+        let tune = |mut x: AoSettings| -> Result<AoSettings> {
+            if let Some(n) = a.samples {
+                x.samples = n;
+            }
+            if let Some(r) = res {
+                x = x.at_resolution(r);
+            }
+            x.validate().map_err(bad)?;
+            Ok(x)
+        };
+        let variants = [
+            ("naive", AoSettings::naive(algo, c.radius)),
+            ("optimized", tune(AoSettings::optimized(algo, c.radius))?),
+            ("progressive", tune(AoSettings::progressive(algo, c.radius, a.progressive))?),
+        ];
+        let mut naive_ms = None;
+        for (variant, settings) in variants {
+            let name = format!("{algo}/{variant}{suffix}");
+            let ao = AoRenderer::new(gpu, renderer, &settings, &kernels_for(&settings))?;
+            // Progressive runs accumulate over the warm-up and timed frames
+            // (at least the accumulation length), the camera still.
+            let warmup = if settings.progressive > 1 { a.warmup.max(settings.progressive) } else { a.warmup };
+            let m = measure(bench, &ao, warmup, a.frames)?;
+            let p50 = percentile(&m.ms, 0.5);
+            let base = *naive_ms.get_or_insert(p50);
+            match variant {
+                "optimized" => worst.0 = worst.0.min(base / p50),
+                "progressive" => worst.1 = worst.1.min(base / p50),
+                _ => {}
+            }
+            say(format!(
+                "{name:<24} {:>9.2} {:>9.2} {:>10.2} {:>8.2}× {:>9.1} {:>9.2} {:>9.5}",
+                p50,
+                percentile(&m.ms, 0.95),
+                percentile(&m.input_ms, 0.5),
+                base / p50,
+                100.0 * (1.0 - p50 / base),
+                m.error.psnr,
+                m.error.mse
+            ));
+            for n in ao.notes() {
+                say(format!("  note: {n}"));
+            }
+            let st = ao.settings();
+            runs.push(serde_json::json!({
+                "name": name, "ms_p50": p50, "ms_p95": percentile(&m.ms, 0.95),
+                "input_ms_p50": percentile(&m.input_ms, 0.5),
+                "frame_ms_p50": p50 + percentile(&m.input_ms, 0.5),
+                "frames": a.frames, "warmup": warmup,
+                "psnr_vs_reference": m.error.psnr, "mse_vs_reference": m.error.mse, "mae_vs_reference": m.error.mae,
+                "speedup_vs_naive": base / p50, "faster_pct": 100.0 * (1.0 - p50 / base),
+                "coverage": c.coverage, "eye": bench.view.eye.to_array(),
+                "samples_per_pixel": st.samples, "passes": ao.passes(), "notes": ao.notes(),
+                "settings": {
+                    "algo": st.algorithm.name(), "samples": st.samples, "kernel": st.kernel.name(),
+                    "res": st.resolution.name(), "blur": st.blur.name(), "blur_radius": st.blur_radius,
+                    "progressive": st.progressive, "depth": st.depth.name(), "normals": st.normals.name(),
+                    "reconstruct": st.reconstruction.name(), "radius": st.radius,
+                },
+            }));
+            if variant == "optimized" {
+                // The separable filter against the full 2D one, same input.
+                let full = AoSettings { blur: AoBlur::Bilateral, ..*st };
+                let fa = AoRenderer::new(gpu, renderer, &full, &kernels_for(&full))?;
+                let (fv, _) = render_frames(gpu, renderer, &fa, bench.view, target, 1)?;
+                let fr: Vec<Option<f32>> = fv.iter().zip(reference).map(|(v, r)| r.map(|_| *v)).collect();
+                let sep = access_error(&m.values, &fr);
+                let full_err = access_error(&fv, reference);
+                filters.push(serde_json::json!({
+                    "algo": algo.name(), "coverage": c.coverage, "separable_vs_full_psnr": sep.psnr,
+                    "full_psnr_vs_reference": full_err.psnr, "separable_psnr_vs_reference": m.error.psnr,
+                }));
+                say(format!(
+                    "  separable vs full bilateral: {:.1} dB apart; against the reference {:.2} dB (full {:.2} dB)",
+                    sep.psnr, m.error.psnr, full_err.psnr
+                ));
+            }
+        }
+    }
+    Ok((runs, filters, worst))
 }
 
 /// What every run of a bench shares.
@@ -341,109 +489,83 @@ pub(crate) fn run_bench(a: &BenchAoArgs) -> Result<()> {
     let algos: Vec<AoAlgorithm> =
         a.algos.split(',').map(|s| parse::<AoAlgorithm>("--algos", s)).collect::<Result<_>>()?;
     let res: Option<AoResolution> = a.res.as_deref().map(|r| parse("--res", r)).transpose()?;
-    let s = load(&a.model)?;
+    let targets: Vec<f64> = match &a.coverage {
+        None => Vec::new(),
+        Some(list) => list
+            .split(',')
+            .map(|t| match t.trim().trim_end_matches('%').parse::<f64>() {
+                Ok(v) if v > 0.0 && v < 100.0 => Ok(v),
+                _ => Err(bad(format!("--coverage {list}: expected percentages between 0 and 100, e.g. 5,20,60"))),
+            })
+            .collect::<Result<_>>()?,
+    };
+    let mut s = load(&a.model)?;
     let quiet = matches!(a.json, Some(None));
     let say = |m: String| {
         if quiet { eprintln!("{m}") } else { println!("{m}") }
     };
-    let t = std::time::Instant::now();
-    let reference = reference(&s, w, h, a.model.rays);
-    let reference_s = t.elapsed().as_secs_f64();
-    let covered = reference.iter().flatten().count();
     let gpu = Gpu::from_env()?;
     let caps = gpu.capabilities().clone();
     let renderer = SceneRenderer::new(&gpu, &s.scene, None)?;
     let target = OffscreenTarget::new(&gpu, w, h, "bench ao frame")?;
-    say(format!(
-        "{}: {} triangles at {w}x{h} on {} ({}, tier {}); radius {:.4}; reference: {} rays per pixel over {covered} pixels in {reference_s:.1} s",
-        a.model.model, renderer.triangles, caps.adapter, caps.backend, caps.tier, s.radius, a.model.rays
-    ));
-    say(format!(
-        "\n{:<20} {:>9} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9}",
-        "run", "AO ms p50", "AO ms p95", "input ms", "speed-up", "faster %", "PSNR dB", "MSE"
-    ));
-    let bench = BenchFrame { gpu: &gpu, renderer: &renderer, view: &s.view, target: &target, reference: &reference };
+    // The views: the one asked for, or one per coverage of the sweep.
+    let mut views: Vec<(String, SceneView)> = Vec::new();
+    if targets.is_empty() {
+        views.push((String::new(), s.view));
+    } else {
+        let (az, el, _) = parse_camera(&a.model.camera)?;
+        let bounds = s.scene.bounds();
+        for &t in &targets {
+            let (d, got) = distance_for_coverage(&gpu, &renderer, &bounds, az, el, t / 100.0, w, h)?;
+            say(format!("coverage {t}%: distance {d:.3} covers {:.1} % of the frame", 100.0 * got));
+            views.push((format!("@{t}%"), SceneView::orbit(&bounds, az, el, d)));
+        }
+    }
     let mut runs = Vec::new();
     let mut filters = Vec::new();
-    for algo in algos {
-        let tune = |mut x: AoSettings| -> Result<AoSettings> {
-            if let Some(n) = a.samples {
-                x.samples = n;
-            }
-            if let Some(r) = res {
-                x = x.at_resolution(r);
-            }
-            x.validate().map_err(bad)?;
-            Ok(x)
-        };
-        let variants = [
-            ("naive", AoSettings::naive(algo, s.radius)),
-            ("optimized", tune(AoSettings::optimized(algo, s.radius))?),
-            ("progressive", tune(AoSettings::progressive(algo, s.radius, a.progressive))?),
-        ];
-        let mut naive_ms = None;
-        for (variant, settings) in variants {
-            let name = format!("{algo}/{variant}");
-            let ao = AoRenderer::new(&gpu, &renderer, &settings, &kernels_for(&settings))?;
-            // Progressive runs accumulate over the warm-up and timed frames
-            // (at least the accumulation length), the camera still.
-            let warmup = if settings.progressive > 1 { a.warmup.max(settings.progressive) } else { a.warmup };
-            let m = measure(&bench, &ao, warmup, a.frames)?;
-            let p50 = percentile(&m.ms, 0.5);
-            let base = *naive_ms.get_or_insert(p50);
-            say(format!(
-                "{name:<20} {:>9.2} {:>9.2} {:>10.2} {:>8.2}× {:>9.1} {:>9.2} {:>9.5}",
-                p50,
-                percentile(&m.ms, 0.95),
-                percentile(&m.input_ms, 0.5),
-                base / p50,
-                100.0 * (1.0 - p50 / base),
-                m.error.psnr,
-                m.error.mse
-            ));
-            for n in ao.notes() {
-                say(format!("  note: {n}"));
-            }
-            let st = ao.settings();
-            runs.push(serde_json::json!({
-                "name": name, "ms_p50": p50, "ms_p95": percentile(&m.ms, 0.95),
-                "input_ms_p50": percentile(&m.input_ms, 0.5),
-                "frame_ms_p50": p50 + percentile(&m.input_ms, 0.5),
-                "frames": a.frames, "warmup": warmup,
-                "psnr_vs_reference": m.error.psnr, "mse_vs_reference": m.error.mse, "mae_vs_reference": m.error.mae,
-                "speedup_vs_naive": base / p50, "faster_pct": 100.0 * (1.0 - p50 / base),
-                "samples_per_pixel": st.samples, "passes": ao.passes(), "notes": ao.notes(),
-                "settings": {
-                    "algo": st.algorithm.name(), "samples": st.samples, "kernel": st.kernel.name(),
-                    "res": st.resolution.name(), "blur": st.blur.name(), "blur_radius": st.blur_radius,
-                    "progressive": st.progressive, "depth": st.depth.name(), "normals": st.normals.name(),
-                    "reconstruct": st.reconstruction.name(), "radius": st.radius,
-                },
-            }));
-            if variant == "optimized" {
-                // The separable filter against the full 2D one, same input.
-                let full = AoSettings { blur: AoBlur::Bilateral, ..*st };
-                let fa = AoRenderer::new(&gpu, &renderer, &full, &kernels_for(&full))?;
-                let (fv, _) = render_frames(&gpu, &renderer, &fa, &s.view, &target, 1)?;
-                let fr: Vec<Option<f32>> = fv.iter().zip(&reference).map(|(v, r)| r.map(|_| *v)).collect();
-                let sep = access_error(&m.values, &fr);
-                let full_err = access_error(&fv, &reference);
-                filters.push(serde_json::json!({
-                    "algo": algo.name(), "separable_vs_full_psnr": sep.psnr,
-                    "full_psnr_vs_reference": full_err.psnr, "separable_psnr_vs_reference": m.error.psnr,
-                }));
-                say(format!(
-                    "  separable vs full bilateral: {:.1} dB apart; against the reference {:.2} dB (full {:.2} dB)",
-                    sep.psnr, m.error.psnr, full_err.psnr
-                ));
-            }
+    let mut summary = Vec::new();
+    for (suffix, view) in views {
+        s.view = view;
+        let t = std::time::Instant::now();
+        let reference = reference(&s, w, h, a.model.rays);
+        let reference_s = t.elapsed().as_secs_f64();
+        let covered = reference.iter().flatten().count();
+        let coverage = covered as f64 / (w as f64 * h as f64);
+        say(format!(
+            "\n{}{suffix}: {} triangles at {w}x{h} on {} ({}, tier {}); radius {:.4}; {:.1} % of the frame covered; reference: {} rays per pixel over {covered} pixels in {reference_s:.1} s",
+            a.model.model,
+            renderer.triangles,
+            caps.adapter,
+            caps.backend,
+            caps.tier,
+            s.radius,
+            100.0 * coverage,
+            a.model.rays
+        ));
+        let bench =
+            BenchFrame { gpu: &gpu, renderer: &renderer, view: &s.view, target: &target, reference: &reference };
+        let ctx = ViewRuns { a, algos: &algos, res, radius: s.radius, suffix: &suffix, coverage, say: &say };
+        let (r, f, worst) = bench_view(&bench, &ctx)?;
+        runs.extend(r);
+        filters.extend(f);
+        summary.push(format!(
+            "{:.1} %: optimized / naive ≥ {:.2}×, progressive / naive ≥ {:.2}×",
+            100.0 * coverage,
+            worst.0,
+            worst.1
+        ));
+    }
+    if summary.len() > 1 {
+        say("\nthe slowest algorithm's speed-up at each coverage:".into());
+        for l in &summary {
+            say(format!("  {l}"));
         }
     }
     let doc = serde_json::json!({
         "bench": "ao",
         "adapter": {"name": caps.adapter, "backend": caps.backend, "tier": caps.tier.to_string()},
         "model": a.model.model, "triangles": renderer.triangles, "width": w, "height": h, "radius": s.radius,
-        "reference": {"rays_per_pixel": a.model.rays, "pixels": covered, "seconds": reference_s},
+        "reference": {"rays_per_pixel": a.model.rays},
         "filters": filters,
         "runs": runs,
     });

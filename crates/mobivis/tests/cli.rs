@@ -940,6 +940,36 @@ fn bench_ao_writes_every_run_with_time_and_error() {
         }
     }
     assert_eq!(doc["filters"].as_array().map(|f| f.len()), Some(5));
+    // A coverage sweep: the camera distance that gives each coverage, and
+    // the runs there, each with the coverage its reference measured.
+    let o = mobivis(&[
+        "bench",
+        "ao",
+        "builtin:spheres",
+        "--size",
+        "64x48",
+        "--frames",
+        "1",
+        "--warmup",
+        "0",
+        "--rays",
+        "16",
+        "--algos",
+        "gtao",
+        "--coverage",
+        "10,40",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for (pct, want) in [("10", 0.10), ("40", 0.40)] {
+        let r = doc["runs"].as_array().unwrap().iter().find(|r| r["name"] == format!("gtao/optimized@{pct}%")).unwrap();
+        let got = r["coverage"].as_f64().unwrap();
+        // The GPU's count and the reference's rays agree to a few pixels of 3072.
+        assert!((got - want).abs() < 0.02, "{pct} %: the runs there cover {got}");
+    }
+    assert!(mobivis(&["bench", "ao", "builtin:spheres", "--coverage", "0,120"]).status.code() == Some(2));
 }
 
 #[test]

@@ -33,7 +33,7 @@ use mobivis_gpu::{Gpu, GpuError, OffscreenTarget, wgpu};
 
 use crate::fullscreen::{fullscreen_pipeline, texture_entry_unfilterable, uniform_entry};
 use crate::scene::renderer::{depth_attachment, depth_texture, mesh_pipelines};
-use crate::scene::{SceneFrame, SceneRenderer, SceneView, ToneMap, begin_pass, clear_to, fullscreen, target_2d};
+use crate::scene::{SceneFrame, SceneRenderer, SceneView, ToneMap, begin_pass, clear_to, target_2d};
 
 const AO_WGSL: &str = include_str!("ao.wgsl");
 
@@ -814,27 +814,38 @@ impl AoRenderer {
         gpu.wait()?;
         let input_ms = t0.elapsed().as_secs_f64() * 1e3;
         let t1 = web_time::Instant::now();
+        // Every pass runs only over the scene's projected bounds (what lies
+        // outside is background: the clears write what the passes would),
+        // so its cost follows the pixels the model covers — in AR the model
+        // is small on screen.
+        let rect = covered_rect(scene.bounds(), view_proj, w, h);
+        let (lw, lh) = (w.div_ceil(sc), h.div_ceil(sc));
         gpu.scoped("ao passes", || {
             let mut enc = dev.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("ao passes") });
             for (st, groups) in self.stages.iter().zip(&t.groups) {
-                let out = match st.plan.dst {
-                    Slot::Output => &target.view,
-                    Slot::Raw => &t.views[0],
-                    Slot::A => &t.views[1],
-                    Slot::B => &t.views[2],
+                let (out, clear, side) = match st.plan.dst {
+                    Slot::Output => (&target.view, wgpu::Color::WHITE, (w, h, 1)),
+                    Slot::Raw => (&t.views[0], BACKGROUND, (lw, lh, sc)),
+                    Slot::A => (&t.views[1], BACKGROUND, (lw, lh, sc)),
+                    Slot::B => (&t.views[2], BACKGROUND, (lw, lh, sc)),
                 };
                 let bind = [&scene.frame_group, &groups[parity]];
+                let mut colors = vec![clear_with(out, clear)];
                 if st.plan.accumulates() {
-                    let colors = [clear_to(out), clear_to(&t.views[3 + parity])];
-                    let mut pass = begin_pass(&mut enc, st.plan.entry, &colors, None);
-                    pass.set_pipeline(&st.pipeline);
-                    for (i, g) in bind.iter().enumerate() {
-                        pass.set_bind_group(i as u32, *g, &[]);
-                    }
-                    pass.draw(0..3, 0..1);
-                } else {
-                    fullscreen(&mut enc, st.plan.entry, out, &st.pipeline, &bind);
+                    colors.push(clear_with(&t.views[3 + parity], BACKGROUND));
                 }
+                let mut pass = begin_pass(&mut enc, st.plan.entry, &colors, None);
+                pass.set_pipeline(&st.pipeline);
+                for (i, g) in bind.iter().enumerate() {
+                    pass.set_bind_group(i as u32, *g, &[]);
+                }
+                if let Some([x0, y0, x1, y1]) = rect {
+                    let (sw, sh, k) = side;
+                    let (a, b) = ((x0 / k).min(sw - 1), (y0 / k).min(sh - 1));
+                    let (c, d) = (x1.div_ceil(k).clamp(a + 1, sw), y1.div_ceil(k).clamp(b + 1, sh));
+                    pass.set_scissor_rect(a, b, c - a, d - b);
+                }
+                pass.draw(0..3, 0..1);
             }
             gpu.queue.submit([enc.finish()]);
         })?;
@@ -863,6 +874,49 @@ impl AoRenderer {
         self.render_into(gpu, scene, view, &target)?;
         Ok(target.read(gpu)?.chunks_exact(4).map(|p| p[0] as f32 / 255.0).collect())
     }
+}
+
+/// What an AO-resolution pass and the history write for the background:
+/// access 1 at depth 0 (`out` in `ao.wgsl`).
+const BACKGROUND: wgpu::Color = wgpu::Color { r: 1.0, g: 0.0, b: 0.0, a: 0.0 };
+
+/// A colour attachment cleared to `c` and stored.
+fn clear_with(view: &wgpu::TextureView, c: wgpu::Color) -> Option<wgpu::RenderPassColorAttachment<'_>> {
+    Some(wgpu::RenderPassColorAttachment {
+        view,
+        depth_slice: None,
+        resolve_target: None,
+        ops: wgpu::Operations { load: wgpu::LoadOp::Clear(c), store: wgpu::StoreOp::Store },
+    })
+}
+
+/// The pixels `[x0, y0, x1, y1)` of a `w × h` frame that the box `b`
+/// projects to through `view_proj`, with a margin of 2 pixels; `None` (the
+/// whole frame) when a corner is behind the eye.
+fn covered_rect(b: mobivis_data::mesh::Aabb, view_proj: Mat4, w: u32, h: u32) -> Option<[u32; 4]> {
+    if !(b.min.cmple(b.max).all()) {
+        return Some([0, 0, 1, 1]);
+    }
+    let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+    for i in 0..8 {
+        let p = Vec3::new(
+            if i & 1 == 0 { b.min.x } else { b.max.x },
+            if i & 2 == 0 { b.min.y } else { b.max.y },
+            if i & 4 == 0 { b.min.z } else { b.max.z },
+        );
+        let c = view_proj * p.extend(1.0);
+        if c.w <= 1e-6 {
+            return None;
+        }
+        let px = Vec2::new((c.x / c.w * 0.5 + 0.5) * w as f32, (0.5 - c.y / c.w * 0.5) * h as f32);
+        lo = lo.min(px);
+        hi = hi.max(px);
+    }
+    let x0 = (lo.x - 2.0).floor().clamp(0.0, w as f32 - 1.0) as u32;
+    let y0 = (lo.y - 2.0).floor().clamp(0.0, h as f32 - 1.0) as u32;
+    let x1 = ((hi.x + 2.0).ceil().clamp(0.0, w as f32) as u32).max(x0 + 1);
+    let y1 = ((hi.y + 2.0).ceil().clamp(0.0, h as f32) as u32).max(y0 + 1);
+    Some([x0, y0, x1, y1])
 }
 
 /// Floats in the AO uniform (see `AoU` in `ao.wgsl`).
@@ -927,6 +981,28 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn the_covered_rect_holds_the_projected_box() {
+        let b = mobivis_data::mesh::Aabb { min: Vec3::splat(-0.5), max: Vec3::splat(0.5) };
+        let view = SceneView {
+            eye: Vec3::new(0.0, 0.0, 4.0),
+            target: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_y_deg: 60.0,
+            near: 0.1,
+            far: 10.0,
+        };
+        let vp = view.projection(2.0) * view.view_matrix();
+        let [x0, y0, x1, y1] = covered_rect(b, vp, 200, 100).unwrap();
+        // The front face (z = 0.5, 3.5 away) spans tan⁻¹-wise ±0.5 / (3.5 · tan 30°)
+        // of the half height: 0.247 · 50 = 12.4 pixels around the centre (100, 50).
+        assert!(x0 <= 100 - 12 - 2 && x1 >= 100 + 12 + 2 && y0 <= 50 - 12 - 2 && y1 >= 50 + 12 + 2);
+        assert!(x1 - x0 < 40 && y1 - y0 < 40, "{x0} {y0} {x1} {y1}");
+        // Behind the eye: the whole frame.
+        let behind = mobivis_data::mesh::Aabb { min: Vec3::new(-1.0, -1.0, 3.0), max: Vec3::new(1.0, 1.0, 5.0) };
+        assert_eq!(covered_rect(behind, vp, 200, 100), None);
     }
 
     #[test]

@@ -122,18 +122,8 @@ pub(crate) fn begin_timed_pass<'e>(
     })
 }
 
-/// One fullscreen triangle of `pipeline` into `view` (cleared), with `groups` bound in order.
-pub(crate) fn fullscreen(
-    enc: &mut mobivis_gpu::wgpu::CommandEncoder,
-    label: &str,
-    view: &mobivis_gpu::wgpu::TextureView,
-    pipeline: &mobivis_gpu::wgpu::RenderPipeline,
-    groups: &[&mobivis_gpu::wgpu::BindGroup],
-) {
-    fullscreen_timed(enc, label, view, pipeline, groups, None)
-}
-
-/// [`fullscreen`] with timestamp writes, where given.
+/// One fullscreen triangle of `pipeline` into `view` (cleared), with `groups`
+/// bound in order and timestamp writes, where given.
 pub(crate) fn fullscreen_timed(
     enc: &mut mobivis_gpu::wgpu::CommandEncoder,
     label: &str,

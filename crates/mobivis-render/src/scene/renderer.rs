@@ -1166,6 +1166,11 @@ impl SceneRenderer {
         Ok(super::Coverage { width: w, height: h, covered, fragments, rasterized })
     }
 
+    /// The bounds of every mesh drawn.
+    pub(crate) fn bounds(&self) -> Aabb {
+        self.meshes.iter().fold(Aabb::EMPTY, |b, m| b.union(m.bounds))
+    }
+
     pub(crate) fn write_frame(&self, gpu: &Gpu, frame: &SceneFrame<'_>, w: u32, h: u32) {
         self.write_frame_with(gpu, frame, w, h, self.shadow_frustum(frame).ok().flatten());
     }
