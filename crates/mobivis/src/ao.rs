@@ -356,10 +356,7 @@ type ViewResult = (Vec<serde_json::Value>, Vec<serde_json::Value>, (f64, f64));
 /// Every algorithm's naive, optimized and progressive runs at one view:
 /// their JSON, the filters' comparisons, and the smallest speed-ups of the
 /// optimized and progressive forms over the naive one.
-fn bench_view<F: Fn(String)>(
-    bench: &BenchFrame<'_>,
-    c: &ViewRuns<'_, F>,
-) -> Result<ViewResult> {
+fn bench_view<F: Fn(String)>(bench: &BenchFrame<'_>, c: &ViewRuns<'_, F>) -> Result<ViewResult> {
     let (a, say, gpu, renderer, target, reference) =
         (c.a, c.say, bench.gpu, bench.renderer, bench.target, bench.reference);
     let (res, suffix) = (c.res, c.suffix);
