@@ -179,26 +179,34 @@ pub(super) fn equirect_gather(img: &HdrImage, n: u32, max: u32) -> [Vec<[f32; 3]
             let (u, v) = equirect_uv(d);
             equirect_sample(img, u, v)
         };
-        if k == 1 {
-            return lookup(face_direction(face, (x as f32 + 0.5) / n as f32, (y as f32 + 0.5) / n as f32));
-        }
-        let mut acc = [0.0f64; 3];
-        let mut wsum = 0.0f64;
-        for j in 0..k {
-            for i in 0..k {
-                let s = (x as f32 + (i as f32 + 0.5) / k as f32) / n as f32;
-                let t = (y as f32 + (j as f32 + 0.5) / k as f32) / n as f32;
-                let d = face_direction(face, s, t);
-                let w = (d.length_squared() as f64).powf(-1.5);
-                let l = lookup(d);
-                for c in 0..3 {
-                    acc[c] += l[c] as f64 * w;
-                }
-                wsum += w;
-            }
-        }
-        acc.map(|a| (a / wsum) as f32)
+        texel_mean(face, x, y, n, k, lookup)
     })
+}
+
+/// The mean of `f` over texel `(x, y)` of `face` (side `n`): `k × k`
+/// stratified directions across the texel, each weighted by its
+/// differential solid angle `dΩ ∝ (1 + s'² + t'²)^(−3/2)`; the centre's
+/// value when `k` is 1.
+fn texel_mean(face: Face, x: u32, y: u32, n: u32, k: u32, f: impl Fn(Vec3) -> [f32; 3]) -> [f32; 3] {
+    if k <= 1 {
+        return f(face_direction(face, (x as f32 + 0.5) / n as f32, (y as f32 + 0.5) / n as f32));
+    }
+    let mut acc = [0.0f64; 3];
+    let mut wsum = 0.0f64;
+    for j in 0..k {
+        for i in 0..k {
+            let s = (x as f32 + (i as f32 + 0.5) / k as f32) / n as f32;
+            let t = (y as f32 + (j as f32 + 0.5) / k as f32) / n as f32;
+            let d = face_direction(face, s, t);
+            let w = (d.length_squared() as f64).powf(-1.5);
+            let l = f(d);
+            for c in 0..3 {
+                acc[c] += l[c] as f64 * w;
+            }
+            wsum += w;
+        }
+    }
+    acc.map(|a| (a / wsum) as f32)
 }
 
 /// Level 0 of `cube` resampled to side `size` (one level), area-preservingly.
@@ -241,24 +249,7 @@ pub fn cubemap_resample(cube: &Cubemap, size: u32) -> Cubemap {
         })
     } else {
         let k = (6 * src).div_ceil(n).max(1);
-        build_level(n, |face, x, y| {
-            let mut acc = [0.0f64; 3];
-            let mut wsum = 0.0f64;
-            for j in 0..k {
-                for i in 0..k {
-                    let s = (x as f32 + (i as f32 + 0.5) / k as f32) / n as f32;
-                    let t = (y as f32 + (j as f32 + 0.5) / k as f32) / n as f32;
-                    let d = face_direction(face, s, t);
-                    let w = (d.length_squared() as f64).powf(-1.5);
-                    let l = super::sample_seamless(cube, 0, d);
-                    for c in 0..3 {
-                        acc[c] += l[c] as f64 * w;
-                    }
-                    wsum += w;
-                }
-            }
-            acc.map(|a| (a / wsum) as f32)
-        })
+        build_level(n, |face, x, y| texel_mean(face, x, y, n, k, |d| super::sample_seamless(cube, 0, d)))
     };
     Cubemap::from_levels(n, vec![level]).expect("sizes are consistent")
 }

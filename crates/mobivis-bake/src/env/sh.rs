@@ -42,19 +42,28 @@ pub fn project_sh9(cube: &Cubemap) -> Sh9 {
             for x in 0..n {
                 let w = texel_solid_angle(x, y, n) as f64;
                 let l = texels[(y * n + x) as usize];
-                let b = sh9_basis(texel_dir(face, x, y, n));
-                for (a, bi) in acc.iter_mut().zip(b) {
-                    let bw = bi as f64 * w;
-                    for c in 0..3 {
-                        a[c] += l[c] as f64 * bw;
-                    }
-                }
+                add_sh9(&mut acc, texel_dir(face, x, y, n), l, w);
             }
             acc
         })
         .collect();
+    sum_rows(&rows)
+}
+
+/// Adds radiance `l` from direction `d` over solid angle `w` to `acc`.
+fn add_sh9(acc: &mut [[f64; 3]; 9], d: Vec3, l: [f32; 3], w: f64) {
+    for (a, bi) in acc.iter_mut().zip(sh9_basis(d)) {
+        let bw = bi as f64 * w;
+        for c in 0..3 {
+            a[c] += l[c] as f64 * bw;
+        }
+    }
+}
+
+/// The sum of per-row projections, in row order.
+fn sum_rows(rows: &[[[f64; 3]; 9]]) -> Sh9 {
     let mut sum = [[0.0f64; 3]; 9];
-    for row in &rows {
+    for row in rows {
         for (s, r) in sum.iter_mut().zip(row) {
             for c in 0..3 {
                 s[c] += r[c];
@@ -84,25 +93,12 @@ pub fn project_sh9_equirect(img: &mobivis_data::HdrImage) -> Sh9 {
             for (x, l) in img.pixels()[(y * w) as usize..((y + 1) * w) as usize].iter().enumerate() {
                 let phi = ((x as f64 + 0.5) / w as f64 - 0.5) * std::f64::consts::TAU;
                 let d = Vec3::new((sin_c * phi.sin()) as f32, cos_c as f32, (-sin_c * phi.cos()) as f32);
-                for (a, bi) in acc.iter_mut().zip(sh9_basis(d)) {
-                    let bw = bi as f64 * omega;
-                    for c in 0..3 {
-                        a[c] += l[c] as f64 * bw;
-                    }
-                }
+                add_sh9(&mut acc, d, *l, omega);
             }
             acc
         })
         .collect();
-    let mut sum = [[0.0f64; 3]; 9];
-    for row in &rows {
-        for (s, r) in sum.iter_mut().zip(row) {
-            for c in 0..3 {
-                s[c] += r[c];
-            }
-        }
-    }
-    Sh9 { coeffs: sum.map(|c| c.map(|v| v as f32)) }
+    sum_rows(&rows)
 }
 
 /// Irradiance SH9 of a radiance SH9: each coefficient times its band factor

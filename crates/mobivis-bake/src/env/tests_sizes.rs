@@ -139,3 +139,21 @@ fn ggx_levels_keep_the_energy_at_every_side() {
         }
     }
 }
+
+#[test]
+fn cube_sources_resample_area_preservingly() {
+    // A 48² cube (not a power of two) of the suns map, resampled down to
+    // 32² and 16² (the exact box filter) and up to 96² (bilinear taps).
+    let src = equirect_to_cubemap(&sun_map(), 48);
+    let want = level_energy(&src, 0);
+    for n in [16u32, 32, 96] {
+        let got = rel(level_energy(&cubemap_resample(&src, n), 0), want);
+        println!("48² → {n}²: Σ L·Ω off by {:.4} %", 100.0 * got);
+        // Measured 0.0000 % down (rounding), 0.085 % up (a 4-pixel sun
+        // through bilinear taps, six per source texel).
+        let bound = if n < 48 { 1e-6 } else { 2e-3 };
+        assert!(got < bound, "48 → {n}: {got}");
+    }
+    // The same side is the source itself.
+    assert_eq!(cubemap_resample(&src, 48), src.level_cube(0));
+}
