@@ -138,8 +138,13 @@ fn a_light_inside_its_casters_is_refused() {
 /// (past the room's outline) halves the room's PCF leak but breaks the
 /// hybrid, whose map holds only what moves; leaving out the taps whose
 /// texel lies well behind the receiver's plane breaks PCSS's penumbrae
-/// (0.028 → 0.17 against the area light). Run it with
-/// `cargo test -p mobivis-render --test shadow_map -- --ignored`.
+/// (0.028 → 0.17 against the area light). Both together, the first only
+/// when the map holds every mesh (not the hybrid's) and the second in PCF
+/// only, with a tolerance of one texel, brought 640×400 to 0.14 (room PCF),
+/// 0.29 (room PCSS) and 0.22 (gallery PCF), with PCF against the point
+/// light 0.014 → 0.023 and the hybrid unchanged: better, not fixed, not
+/// landed. The hybrid's excess (0.12) comes from the local cubemap. Run it
+/// with `cargo test -p mobivis-render --test shadow_map -- --ignored`.
 #[test]
 #[ignore = "issue 22 item 4: the seam leaks are measured, not fixed yet"]
 fn no_light_leaks_along_the_seams() {
