@@ -1,3 +1,8 @@
+//! (One file of about 1,000 lines: registration, exposure, merging and the
+//! response fit share the per-frame state of one pass over the scan; the
+//! matchers live in `align.rs`, the response model in `response.rs`, the
+//! synthetic scans in `synth.rs`.)
+//!
 //! HDR environment capture from a turning phone (after Kán,
 //! Unterguggenberger & Kaufmann 2015): 8-bit frames with orientations →
 //! one spherical HDR map.

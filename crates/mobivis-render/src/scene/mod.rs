@@ -83,12 +83,20 @@ pub(crate) fn texture_2d(
 pub(crate) fn clear_to(
     view: &mobivis_gpu::wgpu::TextureView,
 ) -> Option<mobivis_gpu::wgpu::RenderPassColorAttachment<'_>> {
+    clear_with(view, mobivis_gpu::wgpu::Color::TRANSPARENT)
+}
+
+/// A colour attachment cleared to `c` and stored.
+pub(crate) fn clear_with(
+    view: &mobivis_gpu::wgpu::TextureView,
+    c: mobivis_gpu::wgpu::Color,
+) -> Option<mobivis_gpu::wgpu::RenderPassColorAttachment<'_>> {
     Some(mobivis_gpu::wgpu::RenderPassColorAttachment {
         view,
         depth_slice: None,
         resolve_target: None,
         ops: mobivis_gpu::wgpu::Operations {
-            load: mobivis_gpu::wgpu::LoadOp::Clear(mobivis_gpu::wgpu::Color::TRANSPARENT),
+            load: mobivis_gpu::wgpu::LoadOp::Clear(c),
             store: mobivis_gpu::wgpu::StoreOp::Store,
         },
     })

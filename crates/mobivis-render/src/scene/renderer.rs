@@ -1,3 +1,7 @@
+//! (One file of about 1,500 lines for now: upload, pipelines, uniform
+//! packing, shadow set-up and coverage all reach into the renderer's private
+//! state; splitting it by job is issue 28's item 3.)
+//!
 //! The mesh renderer: a forward reference path and the deferred path over
 //! any G-buffer layout, with the same material model and the same shading
 //! code (`shade.wgsl`), so that the two differ only by what the G-buffer

@@ -2,7 +2,7 @@
 
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// Runs the binary with `args`.
@@ -27,4 +27,23 @@ pub(crate) fn data_dir_with(sub: &str) -> Option<PathBuf> {
 /// The process's standard error as text.
 pub(crate) fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A GPU with 3D textures (the volume paths), or `false` (skipped).
+pub(crate) fn has_gpu() -> bool {
+    mobivis_gpu::test_gpu().is_some_and(|g| g.tier().has_3d_textures())
+}
+
+/// A PNG the binary wrote, as RGBA8.
+pub(crate) fn read_png(p: &Path) -> image::RgbaImage {
+    image::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())).to_rgba8()
+}
+
+/// `args` must fail as bad input: exit code 2, one line on stderr, and no `output` left behind.
+pub(crate) fn assert_bad_input(args: &[&str], output: &Path) {
+    let res = mobivis(args);
+    let e = stderr(&res);
+    assert_eq!(res.status.code(), Some(2), "{args:?}: {e}");
+    assert_eq!(e.trim_end().lines().count(), 1, "{args:?}: {e}");
+    assert!(!output.exists(), "{args:?}: no output after a failure");
 }
