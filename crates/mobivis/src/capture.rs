@@ -8,8 +8,8 @@ use anyhow::Result;
 use clap::{Args, Subcommand};
 use mobivis_bake::capture::synth::{SynthOptions, synth_capture};
 use mobivis_bake::capture::{
-    CaptureFrame, CaptureOptions, CaptureResult, Photometric, ResponseMode, capture_environment, irradiance_error,
-    median_log2_error, resample_equirect, scaled,
+    CaptureFrame, CaptureOptions, CaptureResult, Photometric, ResponseMode, capture_environment, highlight_ratio,
+    irradiance_error, median_log2_error, resample_equirect, scaled, sh9_band_energy,
 };
 use mobivis_data::HdrImage;
 use mobivis_data::capture::{FrameCamera, Response, orientation_error_deg};
@@ -80,6 +80,14 @@ pub(crate) struct SynthArgs {
     /// Number of frames (default: enough rings to cover the sphere with 40 % overlap).
     #[arg(long)]
     pub(crate) frames: Option<usize>,
+    /// An explicit scan path instead: rings PITCH:FRAMES in capture order, comma-separated (e.g.
+    /// "-67.5:12,-22.5:12,22.5:12,67.5:12", four rings of 12); overrides --frames.
+    #[arg(long, value_name = "PITCH:N,...", allow_hyphen_values = true)]
+    pub(crate) rings: Option<String>,
+    /// Meter every frame on its own (with --auto-exposure; by default the metering is smoothed over time like
+    /// a phone's preview).
+    #[arg(long)]
+    pub(crate) meter_each_frame: bool,
     /// Horizontal field of view, degrees.
     #[arg(long, default_value_t = 60.0)]
     pub(crate) fov: f32,
@@ -144,6 +152,28 @@ fn parse_response(flag: &str, s: &str) -> Result<Response> {
         .ok_or_else(|| bad(format!("{flag} '{s}': expected srgb, linear, filmic or gammaG (e.g. gamma2.2)")))
 }
 
+/// `--rings PITCH:N,...`: pitches within ±90°, at least one frame a ring,
+/// at most [`mobivis_io::MAX_FRAMES`] in all.
+fn parse_rings(s: &str) -> Result<Vec<(f32, usize)>> {
+    let err = |why: &str| bad(format!("--rings '{s}': {why} (expected PITCH:FRAMES,..., e.g. -30:12,30:12)"));
+    let rings = s
+        .split(',')
+        .map(|r| {
+            let (p, n) = r.trim().split_once(':').ok_or_else(|| err("a ring without ':'"))?;
+            let p: f32 = p.trim().parse().map_err(|_| err("a pitch is not a number"))?;
+            let n: usize = n.trim().parse().map_err(|_| err("a frame count is not a whole number"))?;
+            if !(-90.0..=90.0).contains(&p) || n == 0 {
+                return Err(err("pitches are −90…90 degrees, rings at least one frame"));
+            }
+            Ok((p, n))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if rings.iter().map(|r| r.1).sum::<usize>() > mobivis_io::MAX_FRAMES {
+        return Err(err(&format!("more than {} frames", mobivis_io::MAX_FRAMES)));
+    }
+    Ok(rings)
+}
+
 fn run_synth(a: &SynthArgs) -> Result<()> {
     let (w, h) = parse_size(&a.size)?;
     if !(10.0..=170.0).contains(&a.fov) {
@@ -162,8 +192,11 @@ fn run_synth(a: &SynthArgs) -> Result<()> {
         return Err(bad("--hdr-burst must be 0…8 frames and --burst-step 0.5…8 stops"));
     }
     let response = parse_response("--response", &a.response)?;
+    let rings = a.rings.as_deref().map(parse_rings).transpose()?.unwrap_or_default();
     let env = read_panorama(&a.env)?;
     let opts = SynthOptions {
+        rings,
+        meter_each_frame: a.meter_each_frame,
         frames: a.frames,
         hfov_deg: a.fov,
         width: w,
@@ -254,6 +287,12 @@ pub(crate) struct TruthErrors {
     pub(crate) exposure_error_max: Option<f32>,
     /// Mean radiance (solid-angle weighted luminance) of the capture over the truth's.
     pub(crate) energy_ratio: f32,
+    /// The radiance the capture gives back of the truth's pixels ≥ 100× its median, and their count.
+    pub(crate) highlights: Option<(f32, usize)>,
+    /// SH bands 0, 1, 2: the capture's energy over the truth's.
+    pub(crate) band_energy_ratio: [f32; 3],
+    /// The largest orientation error after refinement, degrees.
+    pub(crate) orientation_max_deg: Option<f32>,
 }
 
 /// Compares a capture with the panorama it was synthesized from (scaled by
@@ -310,8 +349,19 @@ pub(crate) fn truth_errors(manifest: &CaptureManifest, r: &CaptureResult, truth:
         mobivis_data::capture::luminance([m[0] as f32, m[1] as f32, m[2] as f32])
     };
     let energy_ratio = mean_lum(&map) / mean_lum(&reference).max(1e-12);
+    let (bm, bt) = (sh9_band_energy(&map), sh9_band_energy(&reference));
+    let band_energy_ratio = std::array::from_fn(|b| (bm[b] / bt[b].max(1e-30)) as f32);
+    let orientation_max_deg = manifest
+        .frames
+        .iter()
+        .zip(&r.frames)
+        .filter_map(|(f, rep)| f.true_orientation.map(|t| orientation_error_deg(t, rep.orientation)))
+        .reduce(f32::max);
     TruthErrors {
         energy_ratio,
+        highlights: highlight_ratio(&map, &reference, 100.0),
+        band_energy_ratio,
+        orientation_max_deg,
         median_log2,
         median_log2_256,
         irradiance_max,
@@ -371,6 +421,7 @@ fn run_merge(a: &MergeArgs) -> Result<()> {
     let aligned = r.frames.iter().filter(|f| matches!(f.method, "features" | "photometric")).count();
     let photometric = r.frames.iter().filter(|f| f.method == "photometric").count();
     let estimated = r.frames.iter().filter(|f| f.exposure_estimated).count();
+    let rejected = r.frames.iter().filter(|f| f.rejected.is_some()).count();
     if let Some(rp) = &a.report {
         let frames_json: Vec<_> = manifest
             .frames
@@ -380,7 +431,7 @@ fn run_merge(a: &MergeArgs) -> Result<()> {
                 let q = f.orientation;
                 json!({"image": m.image, "orientation": [q.w, q.x, q.y, q.z], "exposure": f.exposure,
                        "exposure_estimated": f.exposure_estimated, "residual_px": f.residual_px, "method": f.method,
-                       "correction_deg": f.correction_deg, "matches": f.matches, "inliers": f.inliers,
+                       "correction_deg": f.correction_deg, "matches": f.matches, "inliers": f.inliers, "rejected": f.rejected,
                        "true_orientation_error_deg": m.true_orientation.map(|t| orientation_error_deg(t, q))})
             })
             .collect();
@@ -392,19 +443,21 @@ fn run_merge(a: &MergeArgs) -> Result<()> {
             "response": r.response.name(),
             "align": a.align,
             "frames": frames_json,
-            "totals": {"frames": r.frames.len(), "aligned": aligned, "aligned_photometric": photometric, "exposures_estimated": estimated,
+            "totals": {"frames": r.frames.len(), "aligned": aligned, "rejected": rejected, "aligned_photometric": photometric, "exposures_estimated": estimated,
                        "coverage": r.coverage_fraction, "seconds": t_capture, "load_seconds": t_load,
                        "ms_per_frame": 1000.0 * t_capture / r.frames.len() as f64},
         });
         if let Some(e) = &errors {
             report["truth"] = json!({"median_abs_log2_error": e.median_log2, "median_abs_log2_error_256x128": e.median_log2_256, "sh9_irradiance_error_max": e.irradiance_max,
                 "sh9_irradiance_error_rms": e.irradiance_rms, "energy_ratio": e.energy_ratio, "orientation_error_deg_before": e.orientation_before_deg,
-                "orientation_error_deg_after": e.orientation_after_deg, "exposure_error_max": e.exposure_error_max});
+                "orientation_error_deg_after": e.orientation_after_deg, "orientation_error_deg_max_after": e.orientation_max_deg,
+                "exposure_error_max": e.exposure_error_max, "sh9_band_energy_ratio": e.band_energy_ratio,
+                "highlight_ratio": e.highlights.map(|h| h.0), "highlight_pixels": e.highlights.map_or(0, |h| h.1)});
         }
         mobivis_io::atomic_write(rp, serde_json::to_string_pretty(&report)?.as_bytes())?;
     }
     println!(
-        "{} frames → {} ({}×{}), coverage {:.1} %, {aligned} aligned ({photometric} photometric), {estimated} exposures estimated, {:.2} s ({:.0} ms/frame)",
+        "{} frames → {} ({}×{}), coverage {:.1} %, {aligned} aligned ({photometric} photometric, {rejected} alignments rejected), {estimated} exposures estimated, {:.2} s ({:.0} ms/frame)",
         r.frames.len(),
         out.display(),
         r.map.width(),
@@ -415,14 +468,18 @@ fn run_merge(a: &MergeArgs) -> Result<()> {
     );
     if let Some(e) = &errors {
         println!(
-            "against the truth: median |log2 error| {:.3} ({:.3} at 256×128), SH9 irradiance error max {:.1} % (rms {:.1} %), energy ×{:.3}{}{}",
+            "against the truth: median |log2 error| {:.3} ({:.3} at 256×128), SH9 irradiance error max {:.1} % (rms {:.1} %), energy ×{:.3}, SH band energy ×{:.3} ×{:.3} ×{:.3}{}{}{}",
             e.median_log2,
             e.median_log2_256,
             100.0 * e.irradiance_max,
             100.0 * e.irradiance_rms,
             e.energy_ratio,
-            match (e.orientation_before_deg, e.orientation_after_deg) {
-                (Some(b), Some(af)) => format!(", mean orientation error {b:.2}° → {af:.2}°"),
+            e.band_energy_ratio[0],
+            e.band_energy_ratio[1],
+            e.band_energy_ratio[2],
+            e.highlights.map(|(h, n)| format!(", highlights (≥ 100× median, {n} px) ×{h:.3}")).unwrap_or_default(),
+            match (e.orientation_before_deg, e.orientation_after_deg, e.orientation_max_deg) {
+                (Some(b), Some(af), Some(mx)) => format!(", mean orientation error {b:.2}° → {af:.2}° (max {mx:.2}°)"),
                 _ => String::new(),
             },
             e.exposure_error_max.map(|x| format!(", exposure error max {:.1} %", 100.0 * x)).unwrap_or_default()

@@ -120,6 +120,76 @@ fn synth_then_capture_recovers_a_real_panorama() {
     check_capture(&data.join("hdr/blender/city.exr"), &dir, "320x240", "512x256");
 }
 
+/// Issue 22's scan of small lamps and low suns: four pitch rings of 12 at
+/// 70°, every frame metered on its own, HDR bursts 3 stops apart until
+/// nothing clips, 2° of IMU noise, no sensor noise. Estimated one at a
+/// time (each burst member against the previous one, kept when its base
+/// was re-estimated later), the exposures of whole bursts came out 87 %
+/// (studio) and 72 % (sunset) off; solved jointly from every overlap
+/// (the members following their base through the measured steps) they are
+/// within 1.6 % and 0.7 %, and the highlights come back (sunset ×1.62 →
+/// ×0.994, studio ×0.959 → ×0.976; studio's SH band 1 ×0.717 → ×0.856 —
+/// the rest is the photometric alignment of its blank backdrop: ×0.994
+/// with perfect poses).
+#[test]
+fn bursts_under_small_lamps_keep_their_exposures() {
+    let Some(data) = data_dir() else { return };
+    // Not a GPU test: once per `cargo test`, not again in the tier passes.
+    if std::env::var_os("MOBIVIS_TIER").is_some() {
+        return;
+    }
+    // (map, exposure error, highlights ±, SH band-1 energy ±): measured 1.6 %,
+    // ×0.976, ×0.856 (studio); 0.7 %, ×0.994, ×0.997 (sunset).
+    for (name, exposure, highlights, band1) in [("studio", 0.04, 0.05, 0.17), ("sunset", 0.03, 0.03, 0.03)] {
+        let dir = scratch(&format!("lamps-{name}"));
+        let env = data.join(format!("hdr/pmndrs/{name}.exr"));
+        let scan = dir.join("scan");
+        let out = mobivis(&[
+            "capture",
+            "synth",
+            env.to_str().unwrap(),
+            "-o",
+            scan.to_str().unwrap(),
+            "--size",
+            "320x240",
+            "--fov",
+            "70",
+            "--rings=-67.5:12,-22.5:12,22.5:12,67.5:12",
+            "--auto-exposure",
+            "--meter-each-frame",
+            "--noise",
+            "0",
+            "--hdr-burst",
+            "8",
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let rep = dir.join("report.json");
+        let out = mobivis(&[
+            "capture",
+            scan.join("capture.json").to_str().unwrap(),
+            "-o",
+            dir.join("env.exr").to_str().unwrap(),
+            "--size",
+            "256x128",
+            "--report",
+            rep.to_str().unwrap(),
+            "--truth",
+            env.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let t = &report(&rep)["truth"];
+        let (e, h, b1) = (
+            t["exposure_error_max"].as_f64().unwrap(),
+            t["highlight_ratio"].as_f64().unwrap(),
+            t["sh9_band_energy_ratio"][1].as_f64().unwrap(),
+        );
+        eprintln!("{name}: exposure error max {:.1} %, highlights ×{h:.3}, band 1 ×{b1:.3}", 100.0 * e);
+        assert!(e < exposure, "{name}: exposure error max {:.1} %", 100.0 * e);
+        assert!((h - 1.0).abs() < highlights, "{name}: highlights ×{h:.3}");
+        assert!((b1 - 1.0).abs() < band1, "{name}: SH band-1 energy ×{b1:.3}");
+    }
+}
+
 #[test]
 fn bad_manifests_exit_2_naming_the_frame() {
     let dir = scratch("bad");
@@ -155,6 +225,9 @@ fn bad_manifests_exit_2_naming_the_frame() {
         vec!["capture", m.to_str().unwrap(), "-o", "x.exr", "--align", "sift"],
         vec!["capture", m.to_str().unwrap(), "-o", "x.png"],
         vec!["capture", "synth", "nope.hdr", "-o", "scan", "--fov", "0"],
+        vec!["capture", "synth", "nope.hdr", "-o", "scan", "--rings", "100:12"],
+        vec!["capture", "synth", "nope.hdr", "-o", "scan", "--rings=-30:0"],
+        vec!["capture", "synth", "nope.hdr", "-o", "scan", "--rings", "30"],
     ] {
         let res = mobivis(&args);
         assert_eq!(res.status.code(), Some(2), "{args:?}: {}", stderr(&res));

@@ -1,6 +1,8 @@
 //! (One file of about 1,000 lines: registration, exposure, merging and the
 //! response fit share the per-frame state of one pass over the scan; the
-//! matchers live in `align.rs`, the response model in `response.rs`, the
+//! matchers live in `align.rs`, the joint exposure solve in `exposure.rs`,
+//! the gauge and the rejected alignments in `gauge.rs`, the errors against
+//! a truth in `metrics.rs`, the response model in `response.rs`, the
 //! synthetic scans in `synth.rs`.)
 //!
 //! HDR environment capture from a turning phone (after Kán,
@@ -26,7 +28,10 @@
 //! Registered frames agree with each other but share the first frame's
 //! orientation error; the IMU's errors are zero-mean, so the mean of
 //! `q_reported · q_refined⁻¹` over the aligned frames is the gauge
-//! rotation, applied to them all. Then every frame is **merged** into the
+//! rotation, applied to them all — less the frames whose disagreement with
+//! it the IMU's noise cannot explain, which fall back to their IMU pose
+//! ([`FrameReport::rejected`]). The exposures are then **solved jointly**
+//! from every overlapping pair at the final poses. Then every frame is **merged** into the
 //! equirectangular map (`2 × 2` or more taps per map pixel) with a per
 //! channel weight that trusts mid-tones (zero within `clip` codes of black
 //! and white, [`code_weight`]) and feathers frame borders; directions seen
@@ -41,6 +46,9 @@
 //! again under the recovered curve).
 
 pub mod align;
+mod exposure;
+mod gauge;
+mod metrics;
 pub mod response;
 pub mod synth;
 
@@ -53,6 +61,7 @@ use rayon::prelude::*;
 use imageproc::image::GrayImage;
 
 pub use align::{AlignOptions, Alignment};
+pub use metrics::{highlight_ratio, irradiance_error, median_log2_error, resample_equirect, scaled, sh9_band_energy};
 
 /// A small deterministic random generator (SplitMix64).
 #[derive(Debug, Clone)]
@@ -195,6 +204,9 @@ pub struct FrameReport {
     pub matches: usize,
     /// RANSAC inliers.
     pub inliers: usize,
+    /// Why the frame's alignment was not believed (it then keeps its IMU
+    /// pose, `method` `imu`), if it was not.
+    pub rejected: Option<String>,
 }
 
 /// The captured environment.
@@ -399,6 +411,14 @@ struct State {
     alignment: Option<Alignment>,
 }
 
+/// The burst members measured against the previous member: the steps seen
+/// (the fallback of a member with too little in common) and per member
+/// `(previous member, exposure ratio to it)`.
+struct Bursts {
+    steps: Vec<f32>,
+    links: Vec<Option<(usize, f32)>>,
+}
+
 /// What every registration step reads.
 #[derive(Clone, Copy)]
 struct Ctx<'a> {
@@ -498,6 +518,24 @@ fn burst_base(j: usize, frames: &[CaptureFrame]) -> Option<usize> {
     (0..j).find(|&i| mobivis_data::capture::orientation_error_deg(frames[i].camera.orientation, q) < 1e-3)
 }
 
+/// Every photometrically aligned frame once more, against all the others
+/// (in parallel: each against the others' poses of before).
+fn realign_photometric(frames: &[CaptureFrame], states: &mut [State], ctx: &Ctx<'_>) {
+    let again: Vec<(usize, Quat, f32, Alignment)> = (1..frames.len())
+        .into_par_iter()
+        .filter(|&j| states[j].alignment.is_some_and(|a| a.photometric))
+        .filter_map(|j| {
+            let (q, e, a) = align_one(j, states[j].orientation, frames, states, ctx, Method::Photometric);
+            a.map(|a| (j, q, e, a))
+        })
+        .collect();
+    for (j, q, e, a) in again {
+        states[j].orientation = q;
+        states[j].exposure = e;
+        states[j].alignment = Some(a);
+    }
+}
+
 /// Registration of every frame (orientation, exposure): a sequential pass
 /// in capture order, retries of the frames that failed against everything
 /// anchored since, one refinement pass of every frame against all the
@@ -517,11 +555,18 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
         })
         .collect();
     let mut estimated = vec![false; n];
-    let mut burst_steps: Vec<f32> = Vec::new();
+    let mut rejected: Vec<Option<String>> = vec![None; n];
+    let reject = |j: usize, d: f32, b: f32, states: &mut Vec<State>, why: &mut Vec<Option<String>>| {
+        states[j].orientation = frames[j].camera.orientation;
+        states[j].anchored = false;
+        states[j].alignment = None;
+        why[j] = Some(format!("disagrees with the IMU by {d:.2}° (more than the scan's noise explains: {b:.2}°)"));
+    };
+    let mut bursts = Bursts { steps: Vec::new(), links: vec![None; n] };
     let bases: Vec<Option<usize>> = (0..n).map(|j| burst_base(j, frames)).collect();
     let ctx = Ctx { response, table: &table, opts };
     let by_features = if opts.photometric == Photometric::InOrder { Method::Either } else { Method::Features };
-    let step = |j: usize, states: &mut Vec<State>, visible: usize, estimated: &mut Vec<bool>, steps: &mut Vec<f32>| {
+    let step = |j: usize, states: &mut Vec<State>, visible: usize, estimated: &mut Vec<bool>, bursts: &mut Bursts| {
         if frames[j].exposure.is_none() && j > 0 {
             estimated[j] = true;
         }
@@ -546,14 +591,16 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
                     && let Some(e) = estimate_exposure(&frames[j], &view, &table, opts.clip)
                 {
                     states[j].exposure = e;
-                    steps.push(e / e_prev);
-                } else if !steps.is_empty() {
+                    bursts.steps.push(e / e_prev);
+                    bursts.links[j] = Some((prev, e / e_prev));
+                } else if !bursts.steps.is_empty() {
                     // Too little in common (a sun alone in a dark bracket):
                     // a burst steps by one EV bias, the median step seen.
-                    let mut st = steps.clone();
+                    let mut st = bursts.steps.clone();
                     let mid = st.len() / 2;
                     let (_, m, _) = st.select_nth_unstable_by(mid, f32::total_cmp);
                     states[j].exposure = e_prev * *m;
+                    bursts.links[j] = Some((prev, *m));
                 } else {
                     let (_, e, _) =
                         align_one(j, states[b].orientation, &frames[..visible], &states[..visible], &ctx, Method::None);
@@ -577,14 +624,14 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
         if frames[j].exposure.is_none() {
             states[j].exposure = states[j - 1].exposure;
         }
-        step(j, &mut states, j + 1, &mut estimated, &mut burst_steps);
+        step(j, &mut states, j + 1, &mut estimated, &mut bursts);
     }
     if opts.align {
         // 2. Frames that failed, against everything anchored since.
         for _ in 0..2 {
             for j in 1..n {
                 if !states[j].anchored {
-                    step(j, &mut states, n, &mut estimated, &mut burst_steps);
+                    step(j, &mut states, n, &mut estimated, &mut bursts);
                 }
             }
         }
@@ -630,51 +677,57 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
         }
         // Then each photometric frame once more, against all the others.
         if waves > 0 {
-            let refined: Vec<(usize, Quat, f32, Alignment)> = (1..n)
-                .into_par_iter()
-                .filter(|&j| states[j].alignment.is_some_and(|a| a.photometric))
-                .filter_map(|j| {
-                    let (q, e, a) = align_one(j, states[j].orientation, frames, &states, &ctx, Method::Photometric);
-                    a.map(|a| (j, q, e, a))
-                })
+            realign_photometric(frames, &mut states, &ctx);
+        }
+        // 5. The gauge, without the alignments the IMU cannot explain
+        // (`gauge.rs`): those fall back to their IMU pose; the photometric
+        // frames, which may have leant on them, are aligned once more.
+        for round in 0..2 {
+            let members: Vec<usize> = (0..n)
+                .filter(|&j| states[j].anchored && bases[j].is_none() && (j == 0 || states[j].alignment.is_some()))
                 .collect();
-            for (j, q, e, a) in refined {
-                states[j].orientation = q;
-                states[j].exposure = e;
-                states[j].alignment = Some(a);
-            }
-        }
-        // Burst members follow their base.
-        for j in 1..n {
-            if let Some(b) = bases[j] {
-                states[j].orientation = states[b].orientation;
-                states[j].anchored = states[b].anchored;
-            }
-        }
-        // 5. The gauge: the anchored frames agree with each other but share
-        // the reference's error; the mean of reported · refined⁻¹ over them
-        // removes it (the IMU's errors are zero-mean). One term per IMU
-        // reading: a burst shares its first frame's.
-        let members: Vec<usize> = (0..n).filter(|&j| states[j].anchored && bases[j].is_none()).collect();
-        if members.len() > 1 {
-            let mut acc = glam::Vec4::ZERO;
-            let mut first: Option<Quat> = None;
-            for &j in &members {
-                let g = (frames[j].camera.orientation * states[j].orientation.inverse()).normalize();
-                let g = match first {
-                    Some(f) if f.dot(g) < 0.0 => -g,
-                    None => {
-                        first = Some(g);
-                        g
+            let reported: Vec<Quat> = frames.iter().map(|f| f.camera.orientation).collect();
+            let refined: Vec<Quat> = states.iter().map(|s| s.orientation).collect();
+            let precise: Vec<bool> = states.iter().map(|s| s.alignment.is_some_and(|a| !a.photometric)).collect();
+            let Some(verdict) = gauge::check(&reported, &refined, &members, &precise) else { break };
+            if verdict.rejected.is_empty() || round == 1 {
+                for &(j, d, b) in &verdict.rejected {
+                    reject(j, d, b, &mut states, &mut rejected);
+                }
+                for j in 1..n {
+                    if let Some(b) = bases[j] {
+                        states[j].orientation = states[b].orientation;
+                        states[j].anchored = states[b].anchored;
                     }
-                    _ => g,
-                };
-                acc += glam::Vec4::from(g);
+                }
+                for s in states.iter_mut().filter(|s| s.anchored) {
+                    s.orientation = (verdict.gauge * s.orientation).normalize();
+                }
+                break;
             }
-            let gauge = Quat::from_vec4(acc).normalize();
-            for s in states.iter_mut().filter(|s| s.anchored) {
-                s.orientation = (gauge * s.orientation).normalize();
+            for &(j, d, b) in &verdict.rejected {
+                reject(j, d, b, &mut states, &mut rejected);
             }
+            realign_photometric(frames, &mut states, &ctx);
+        }
+    }
+    // 6. The exposures, jointly from every overlap at the final poses
+    // (`exposure.rs`), of every frame but the burst members measured
+    // against their previous member; those then follow their chain from
+    // the solved base (one at a time they kept the base's exposure of the
+    // moment, and lost the highlights when it was re-estimated).
+    let all_given = frames.iter().all(|f| f.exposure.is_some());
+    let linked: Vec<bool> = bursts.links.iter().map(Option::is_some).collect();
+    let fixed: Vec<bool> = (0..n).map(|j| j == 0 || all_given || linked[j]).collect();
+    let orientations: Vec<Quat> = states.iter().map(|s| s.orientation).collect();
+    let start: Vec<f32> = states.iter().map(|s| s.exposure).collect();
+    let solved = exposure::solve_exposures(frames, &orientations, &start, &fixed, &linked, &table, opts.clip);
+    for (s, e) in states.iter_mut().zip(solved) {
+        s.exposure = e;
+    }
+    for j in 0..n {
+        if let Some((prev, ratio)) = bursts.links[j] {
+            states[j].exposure = states[prev].exposure * ratio;
         }
     }
     states
@@ -695,6 +748,7 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
             correction_deg: mobivis_data::capture::orientation_error_deg(s.orientation, f.camera.orientation),
             matches: s.alignment.map_or(0, |a| a.matches),
             inliers: s.alignment.map_or(0, |a| a.inliers),
+            rejected: rejected[j].clone(),
         })
         .collect()
 }
@@ -929,95 +983,6 @@ pub fn capture_environment(frames: &[CaptureFrame], opts: &CaptureOptions) -> Ca
     let table = response.decode_table();
     let (map, coverage, coverage_fraction) = merge(frames, &reports, &table, opts);
     CaptureResult { map, coverage, coverage_fraction, frames: reports, response }
-}
-
-/// Median `|log2(a / b)|` of luminance over pixels where `mask` is set and
-/// both are positive, and the count compared.
-pub fn median_log2_error(a: &HdrImage, b: &HdrImage, mask: Option<&[u8]>) -> (f32, usize) {
-    let mut e: Vec<f32> = a
-        .pixels()
-        .iter()
-        .zip(b.pixels())
-        .enumerate()
-        .filter(|(i, _)| mask.is_none_or(|m| m[*i] != 0))
-        .filter_map(|(_, (x, y))| {
-            let (lx, ly) = (luminance(*x), luminance(*y));
-            (lx > 0.0 && ly > 0.0).then(|| (lx / ly).log2().abs())
-        })
-        .collect();
-    if e.is_empty() {
-        return (f32::INFINITY, 0);
-    }
-    let mid = e.len() / 2;
-    let (_, m, _) = e.select_nth_unstable_by(mid, f32::total_cmp);
-    (*m, e.len())
-}
-
-/// Resamples an equirect to `w × h` by box-averaging (for comparing maps,
-/// of different sizes or not): each output pixel the solid-angle weighted
-/// mean of the bilinear radiance over its footprint, `k × k` taps with
-/// at least 4 per source pixel and per axis. At the source's own size too:
-/// the pixel centre alone is not the footprint's mean (a capture, which
-/// averages its frames over the footprint, would differ from it by the
-/// filter on fine texture).
-pub fn resample_equirect(img: &HdrImage, w: u32, h: u32) -> HdrImage {
-    let k = (4 * img.width().div_ceil(w.max(1))).clamp(4, 16);
-    let px: Vec<[f32; 3]> = (0..w * h)
-        .into_par_iter()
-        .map(|p| {
-            let (x, y) = (p % w, p / w);
-            let mut acc = [0f64; 3];
-            let mut wsum = 0f64;
-            for j in 0..k {
-                for i in 0..k {
-                    let u = (x as f32 + (i as f32 + 0.5) / k as f32) / w as f32;
-                    let v = (y as f32 + (j as f32 + 0.5) / k as f32) / h as f32;
-                    let s = f64::from((v * std::f32::consts::PI).sin());
-                    let c = crate::env::equirect_sample(img, u, v);
-                    for q in 0..3 {
-                        acc[q] += s * f64::from(c[q]);
-                    }
-                    wsum += s;
-                }
-            }
-            acc.map(|a| (a / wsum.max(1e-12)) as f32)
-        })
-        .collect();
-    HdrImage::new(w, h, px).expect("sizes agree")
-}
-
-/// How far the SH9 irradiance of `a` is from that of `b`: over 256
-/// directions of a Fibonacci sphere, the largest and the RMS of
-/// `|E_a − E_b|`, relative to the mean of `E_b` (luminance; both maps
-/// projected from their own pixels). Relative to the mean, not to each
-/// direction's `E_b`: under a sun the nine coefficients ring down to
-/// almost zero on the far side, where a per-direction ratio means nothing.
-pub fn irradiance_error(a: &HdrImage, b: &HdrImage) -> (f32, f32) {
-    let sh = |img: &HdrImage| crate::env::irradiance_sh9(&crate::env::project_sh9_equirect(img));
-    let (ea, eb) = (sh(a), sh(b));
-    let n = 256;
-    let golden = std::f32::consts::PI * (3.0 - 5f32.sqrt());
-    let mut diffs = Vec::with_capacity(n);
-    let mut mean = 0f64;
-    for i in 0..n {
-        let z = 1.0 - 2.0 * (i as f32 + 0.5) / n as f32;
-        let r = (1.0 - z * z).sqrt();
-        let d = Vec3::new(r * (golden * i as f32).cos(), z, r * (golden * i as f32).sin());
-        let (la, lb) = (luminance(ea.eval(d)), luminance(eb.eval(d)));
-        diffs.push((la - lb).abs());
-        mean += f64::from(lb) / n as f64;
-    }
-    let mean = (mean as f32).max(1e-12);
-    let max = diffs.iter().copied().fold(0f32, f32::max) / mean;
-    let rms = (diffs.iter().map(|d| f64::from(d * d)).sum::<f64>() / n as f64).sqrt() as f32 / mean;
-    (max, rms)
-}
-
-/// The map divided by `scale` (to compare a relative capture with its
-/// ground truth).
-pub fn scaled(img: &HdrImage, scale: f32) -> HdrImage {
-    let px = img.pixels().iter().map(|p| p.map(|v| v / scale)).collect();
-    HdrImage::new(img.width(), img.height(), px).expect("sizes agree")
 }
 
 #[cfg(test)]

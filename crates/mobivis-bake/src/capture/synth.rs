@@ -55,6 +55,13 @@ pub struct SynthOptions {
     pub burst_max: usize,
     /// Exposure step of the burst, stops.
     pub burst_step_ev: f32,
+    /// An explicit scan path: `(pitch°, frames)` per yaw ring, in capture
+    /// order (each ring one continuous turn, alternating direction);
+    /// overrides `frames`. Empty: [`scan_path`]'s rings.
+    pub rings: Vec<(f32, usize)>,
+    /// Meter each frame on its own (no smoothing over time, as a phone
+    /// that settles between shots).
+    pub meter_each_frame: bool,
 }
 
 impl Default for SynthOptions {
@@ -73,6 +80,8 @@ impl Default for SynthOptions {
             frame_interval_s: 0.1,
             burst_max: 0,
             burst_step_ev: 3.0,
+            rings: Vec::new(),
+            meter_each_frame: false,
         }
     }
 }
@@ -143,12 +152,18 @@ pub fn scan_path(frames: Option<usize>, hfov_deg: f32, vfov_deg: f32) -> Vec<(f3
             c
         }
     };
+    ring_path(&pitches.iter().copied().zip(counts).collect::<Vec<_>>())
+}
+
+/// The yaw / pitch of `(pitch°, frames)` rings, in order, each one
+/// continuous turn, alternating direction (a ring of one frame looks at
+/// yaw 0).
+pub fn ring_path(rings: &[(f32, usize)]) -> Vec<(f32, f32)> {
     let mut out = Vec::new();
-    for (r, (&p, &n)) in pitches.iter().zip(&counts).enumerate() {
+    for (r, &(p, n)) in rings.iter().enumerate() {
         for i in 0..n {
             let t = i as f32 / n as f32;
-            let yaw = if r % 2 == 0 { 360.0 * t } else { -360.0 * t };
-            out.push((yaw, p));
+            out.push((if r % 2 == 0 { 360.0 * t } else { -360.0 * t }, p));
         }
     }
     out
@@ -182,7 +197,11 @@ fn panorama_log_average(env: &HdrImage) -> f32 {
 pub fn synth_capture(env: &HdrImage, opts: &SynthOptions) -> Vec<SynthFrame> {
     let (w, h) = (opts.width.max(1), opts.height.max(1));
     let pinhole = Pinhole::from_fov(w, h, opts.hfov_deg);
-    let path = scan_path(opts.frames, opts.hfov_deg, vfov_deg(w, h, opts.hfov_deg));
+    let path = if opts.rings.is_empty() {
+        scan_path(opts.frames, opts.hfov_deg, vfov_deg(w, h, opts.hfov_deg))
+    } else {
+        ring_path(&opts.rings)
+    };
     let n = path.len();
     let mut rng = Rng::new(opts.seed);
     // Middle grey of the metered scene maps to 18 % of white.
@@ -201,6 +220,7 @@ pub fn synth_capture(env: &HdrImage, opts: &SynthOptions) -> Vec<SynthFrame> {
             let target = metered.ln().clamp(fixed.ln() - 8.0, fixed.ln() + 8.0);
             let e = match smoothed_log_e {
                 None => target,
+                Some(_) if opts.meter_each_frame => target,
                 Some(prev) => 0.5 * prev + 0.5 * target,
             };
             smoothed_log_e = Some(e);
