@@ -325,14 +325,14 @@ pub(crate) fn truth_errors(manifest: &CaptureManifest, r: &CaptureResult, truth:
             .filter_map(|f| f.true_orientation.map(|t| orientation_error_deg(t, f.orientation)))
             .collect(),
     );
-    let after = mean(
-        manifest
-            .frames
-            .iter()
-            .zip(&r.frames)
-            .filter_map(|(f, rep)| f.true_orientation.map(|t| orientation_error_deg(t, rep.orientation)))
-            .collect(),
-    );
+    let errors_after: Vec<f32> = manifest
+        .frames
+        .iter()
+        .zip(&r.frames)
+        .filter_map(|(f, rep)| f.true_orientation.map(|t| orientation_error_deg(t, rep.orientation)))
+        .collect();
+    let orientation_max_deg = errors_after.iter().copied().reduce(f32::max);
+    let after = mean(errors_after);
     let e0 = manifest.frames[0].true_exposure;
     let exposure_error_max = e0.map(|e0| {
         manifest
@@ -351,12 +351,6 @@ pub(crate) fn truth_errors(manifest: &CaptureManifest, r: &CaptureResult, truth:
     let energy_ratio = mean_lum(&map) / mean_lum(&reference).max(1e-12);
     let (bm, bt) = (sh9_band_energy(&map), sh9_band_energy(&reference));
     let band_energy_ratio = std::array::from_fn(|b| (bm[b] / bt[b].max(1e-30)) as f32);
-    let orientation_max_deg = manifest
-        .frames
-        .iter()
-        .zip(&r.frames)
-        .filter_map(|(f, rep)| f.true_orientation.map(|t| orientation_error_deg(t, rep.orientation)))
-        .reduce(f32::max);
     TruthErrors {
         energy_ratio,
         highlights: highlight_ratio(&map, &reference, 100.0),

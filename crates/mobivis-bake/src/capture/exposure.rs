@@ -43,15 +43,51 @@ struct Pair {
     weight: f64,
 }
 
+/// What counts as well exposed, for a decode table and a clip margin:
+/// every channel's code below `255 − clip − 8` (clear of the knee before
+/// clipping) and a linear luminance at least that of code `clip + 16`
+/// (clear of the noise and quantization near black).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct WellExposed {
+    hi: f32,
+    floor: f32,
+}
+
+impl WellExposed {
+    pub(super) fn new(table: &[f32; 256], clip: f32) -> Self {
+        WellExposed { hi: 255.0 - clip - 8.0, floor: table[(clip as usize + 16).min(255)] }
+    }
+
+    /// The highest channel code is below the knee.
+    pub(super) fn unclipped(&self, max_code: f32) -> bool {
+        max_code < self.hi
+    }
+
+    /// The linear luminance is above the floor.
+    pub(super) fn bright_enough(&self, l: f32) -> bool {
+        l >= self.floor
+    }
+}
+
+/// The upper median (the element at `len / 2` in order) of `v`, which it
+/// reorders; `None` when `v` is empty.
+pub(super) fn median(v: &mut [f32]) -> Option<f32> {
+    if v.is_empty() {
+        return None;
+    }
+    let mid = v.len() / 2;
+    Some(*v.select_nth_unstable_by(mid, f32::total_cmp).1)
+}
+
 /// The well-exposed pixels of a frame: position and linear luminance
 /// (before ÷ exposure), evenly thinned to [`SAMPLES_PER_FRAME`].
 fn well_exposed(f: &CaptureFrame, table: &[f32; 256], clip: f32) -> Vec<(f32, f32, f32)> {
-    let (hi, floor) = (255.0 - clip - 8.0, table[(clip as usize + 16).min(255)]);
+    let ok = WellExposed::new(table, clip);
     let all: Vec<usize> = (0..f.rgb.len())
         .filter(|&p| {
             let c = f.rgb[p];
             let l = luminance(c.map(|k| table[k as usize]));
-            f32::from(c[0].max(c[1]).max(c[2])) < hi && l >= floor
+            ok.unclipped(f32::from(c[0].max(c[1]).max(c[2]))) && ok.bright_enough(l)
         })
         .collect();
     let stride = all.len().div_ceil(SAMPLES_PER_FRAME).max(1);
@@ -74,26 +110,20 @@ fn log_ratios(
     clip: f32,
     out: &mut Vec<f32>,
 ) {
-    let (hi, floor) = (255.0 - clip - 8.0, table[(clip as usize + 16).min(255)]);
+    let ok = WellExposed::new(table, clip);
     for &(x, y, li) in samples {
         let d: Vec3 = cam_i.world_ray(x, y);
         let Some((u, v, _)) = rj.locate(d) else { continue };
         let (lin, code) = rj.sample(u, v, table);
-        if code[0].max(code[1]).max(code[2]) >= hi {
+        if !ok.unclipped(code[0].max(code[1]).max(code[2])) {
             continue;
         }
         // `sample` divides by the exposure `rj` holds: 1 here.
         let lj = luminance(lin);
-        if lj >= floor {
+        if ok.bright_enough(lj) {
             out.push(li.ln() - lj.ln());
         }
     }
-}
-
-fn median(v: &mut [f32]) -> f32 {
-    let mid = v.len() / 2;
-    let (_, m, _) = v.select_nth_unstable_by(mid, f32::total_cmp);
-    *m
 }
 
 /// The exposures of `frames` at `orientations`, solved jointly from every
@@ -138,9 +168,9 @@ pub(super) fn solve_exposures(
             if r.len() < MIN_SAMPLES {
                 return None;
             }
-            let m = median(&mut r);
+            let m = median(&mut r)?;
             let mut dev: Vec<f32> = r.iter().map(|v| (v - m).abs()).collect();
-            let mad = f64::from(median(&mut dev));
+            let mad = f64::from(median(&mut dev)?);
             // More samples and less spread, more trust; a pair of one pose
             // (a burst) is exact to the quantization.
             let weight = (r.len().min(1024) as f64 / 1024.0) / (mad * mad + 1e-4);

@@ -72,9 +72,8 @@ pub(super) fn check(reported: &[Quat], refined: &[Quat], members: &[usize], prec
         let precise_ones: Vec<usize> = kept.iter().copied().filter(|&j| precise[j]).collect();
         let basis = if precise_ones.len() >= 5 { &precise_ones } else { &kept };
         let mut d: Vec<f32> = basis.iter().map(|&j| angle(j)).collect();
-        let mid = d.len() / 2;
-        let (_, median, _) = d.select_nth_unstable_by(mid, f32::total_cmp);
-        let bound = (BOUND_OVER_MEDIAN * *median).max(MIN_BOUND_DEG);
+        let median = super::exposure::median(&mut d)?;
+        let bound = (BOUND_OVER_MEDIAN * median).max(MIN_BOUND_DEG);
         let (ok, bad): (Vec<usize>, Vec<usize>) = kept.iter().partition(|&&j| angle(j) <= bound);
         if bad.is_empty() || ok.len() < 3 {
             return Some(Verdict { gauge, rejected });

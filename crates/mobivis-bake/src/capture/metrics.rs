@@ -20,12 +20,10 @@ pub fn median_log2_error(a: &HdrImage, b: &HdrImage, mask: Option<&[u8]>) -> (f3
             (lx > 0.0 && ly > 0.0).then(|| (lx / ly).log2().abs())
         })
         .collect();
-    if e.is_empty() {
-        return (f32::INFINITY, 0);
+    match super::exposure::median(&mut e) {
+        Some(m) => (m, e.len()),
+        None => (f32::INFINITY, 0),
     }
-    let mid = e.len() / 2;
-    let (_, m, _) = e.select_nth_unstable_by(mid, f32::total_cmp);
-    (*m, e.len())
 }
 
 /// Resamples an equirect to `w × h` by box-averaging (for comparing maps,

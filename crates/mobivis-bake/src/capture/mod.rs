@@ -338,7 +338,7 @@ fn render_registered(
 /// that exposure), twice, so that sensor noise near black and clipping near
 /// white do not bias the selection. `None` with fewer than 64 pixels.
 fn estimate_exposure(frame: &CaptureFrame, view: &[Option<[f32; 3]>], table: &[f32; 256], clip: f32) -> Option<f32> {
-    let hi = 255.0 - clip - 8.0;
+    let ok = exposure::WellExposed::new(table, clip);
     let pairs: Vec<(f32, f32, bool)> = frame
         .rgb
         .iter()
@@ -347,19 +347,12 @@ fn estimate_exposure(frame: &CaptureFrame, view: &[Option<[f32; 3]>], table: &[f
             let v = (*v)?;
             let lv = luminance(v);
             let lf = luminance([table[c[0] as usize], table[c[1] as usize], table[c[2] as usize]]);
-            (lv > 0.0).then_some((lf, lv, (c[0].max(c[1]).max(c[2]) as f32) < hi))
+            (lv > 0.0).then_some((lf, lv, ok.unclipped(f32::from(c[0].max(c[1]).max(c[2])))))
         })
         .collect();
-    let median = |mut r: Vec<f32>, min: usize| -> Option<f32> {
-        if r.len() < min.max(1) {
-            return None;
-        }
-        let mid = r.len() / 2;
-        let (_, m, _) = r.select_nth_unstable_by(mid, f32::total_cmp);
-        Some(*m)
-    };
-    let floor = table[(clip as usize + 16).min(255)];
-    let mut e = median(pairs.iter().filter(|p| p.2 && p.0 >= floor).map(|p| p.0 / p.1).collect(), 64)?;
+    let median =
+        |mut r: Vec<f32>, min: usize| -> Option<f32> { if r.len() < min { None } else { exposure::median(&mut r) } };
+    let mut e = median(pairs.iter().filter(|p| p.2 && ok.bright_enough(p.0)).map(|p| p.0 / p.1).collect(), 64)?;
     let by_prediction = |e: f32, lo: f32, hi: f32| -> Vec<f32> {
         pairs.iter().filter(|p| p.2 && (lo..=hi).contains(&(p.1 * e))).map(|p| p.0 / p.1).collect()
     };
@@ -513,6 +506,12 @@ fn align_one(
 /// The first frame of `j`'s burst: an earlier frame whose reported
 /// orientation equals `j`'s (a bracketed burst has one IMU reading and one
 /// pose, so its members share the first frame's registration).
+/// A burst member takes its base's pose (one pose, one pixel grid).
+fn follow_base(states: &mut [State], j: usize, base: usize) {
+    states[j].orientation = states[base].orientation;
+    states[j].anchored = states[base].anchored;
+}
+
 fn burst_base(j: usize, frames: &[CaptureFrame]) -> Option<usize> {
     let q = frames[j].camera.orientation;
     (0..j).find(|&i| mobivis_data::capture::orientation_error_deg(frames[i].camera.orientation, q) < 1e-3)
@@ -573,8 +572,7 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
         if let Some(b) = bases[j] {
             // A burst member: the base's pose; its exposure from the
             // previous member, pixel to pixel (one pose, one pixel grid).
-            states[j].orientation = states[b].orientation;
-            states[j].anchored = states[b].anchored;
+            follow_base(states, j, b);
             if frames[j].exposure.is_none() {
                 let prev = if bases[j - 1] == Some(b) || j - 1 == b { j - 1 } else { b };
                 let p = &frames[prev];
@@ -596,11 +594,9 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
                 } else if !bursts.steps.is_empty() {
                     // Too little in common (a sun alone in a dark bracket):
                     // a burst steps by one EV bias, the median step seen.
-                    let mut st = bursts.steps.clone();
-                    let mid = st.len() / 2;
-                    let (_, m, _) = st.select_nth_unstable_by(mid, f32::total_cmp);
-                    states[j].exposure = e_prev * *m;
-                    bursts.links[j] = Some((prev, *m));
+                    let m = exposure::median(&mut bursts.steps.clone()).unwrap_or(1.0);
+                    states[j].exposure = e_prev * m;
+                    bursts.links[j] = Some((prev, m));
                 } else {
                     let (_, e, _) =
                         align_one(j, states[b].orientation, &frames[..visible], &states[..visible], &ctx, Method::None);
@@ -690,23 +686,19 @@ fn register(frames: &[CaptureFrame], response: &Response, opts: &CaptureOptions)
             let refined: Vec<Quat> = states.iter().map(|s| s.orientation).collect();
             let precise: Vec<bool> = states.iter().map(|s| s.alignment.is_some_and(|a| !a.photometric)).collect();
             let Some(verdict) = gauge::check(&reported, &refined, &members, &precise) else { break };
+            for &(j, d, b) in &verdict.rejected {
+                reject(j, d, b, &mut states, &mut rejected);
+            }
             if verdict.rejected.is_empty() || round == 1 {
-                for &(j, d, b) in &verdict.rejected {
-                    reject(j, d, b, &mut states, &mut rejected);
-                }
-                for j in 1..n {
-                    if let Some(b) = bases[j] {
-                        states[j].orientation = states[b].orientation;
-                        states[j].anchored = states[b].anchored;
+                for (j, b) in bases.iter().enumerate() {
+                    if let Some(b) = *b {
+                        follow_base(&mut states, j, b);
                     }
                 }
                 for s in states.iter_mut().filter(|s| s.anchored) {
                     s.orientation = (verdict.gauge * s.orientation).normalize();
                 }
                 break;
-            }
-            for &(j, d, b) in &verdict.rejected {
-                reject(j, d, b, &mut states, &mut rejected);
             }
             realign_photometric(frames, &mut states, &ctx);
         }
