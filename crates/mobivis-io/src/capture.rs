@@ -12,7 +12,7 @@
 //! synth` writes, which are read for error measurements (never by the
 //! capture itself). The conventions are those of [`mobivis_data::capture`].
 
-use std::io::Cursor;
+use std::io::{Cursor, Read};
 use std::path::{Component, Path, PathBuf};
 
 use glam::Quat;
@@ -22,6 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{IoError, one_line};
 use crate::mesh::Budget;
+use crate::source;
 
 /// Most frames a manifest may list.
 pub const MAX_FRAMES: usize = 10_000;
@@ -148,14 +149,21 @@ fn image_path(path: &Path, who: &str, v: &serde_json::Value) -> Result<String, I
 /// name, a unit quaternion and positive, finite focal lengths; `exposure`
 /// must be positive. Errors name the manifest and the frame.
 pub fn read_capture_manifest(path: &Path) -> Result<CaptureManifest, IoError> {
-    let meta = std::fs::metadata(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => IoError::not_found(path, "no such capture manifest"),
-        _ => IoError::os(path, "open", e),
-    })?;
-    if meta.len() > MAX_MANIFEST_BYTES {
-        return Err(IoError::malformed(path, format!("a manifest of {} bytes is too large", meta.len())));
+    // Through `source`, so that a manifest and its images held in memory
+    // (a page's, the fuzz targets') read as files do.
+    if !source::is_file(path) {
+        if source::exists(path) {
+            return Err(IoError::malformed(path, "a folder, not a capture manifest"));
+        }
+        return Err(IoError::not_found(path, "no such capture manifest"));
     }
-    let text = std::fs::read(path).map_err(|e| IoError::os(path, "read", e))?;
+    let file = source::open(path)?;
+    let len = source::file_len(path, &file)?;
+    if len > MAX_MANIFEST_BYTES {
+        return Err(IoError::malformed(path, format!("a manifest of {len} bytes is too large")));
+    }
+    let mut text = Vec::new();
+    file.take(MAX_MANIFEST_BYTES).read_to_end(&mut text).map_err(|e| IoError::os(path, "read", e))?;
     let raw: RawManifest = serde_json::from_slice(&text)
         .map_err(|e| IoError::malformed(path, format!("not a capture manifest ({{\"frames\": [...]}}): {e}")))?;
     if raw.frames.is_empty() {
@@ -260,12 +268,12 @@ impl CaptureManifest {
         for (i, f) in self.frames.iter().enumerate() {
             let who = frame_name(i, Some(&f.image));
             let file = self.image_file(i);
-            let bytes = std::fs::read(&file).map_err(|e| match e.kind() {
-                std::io::ErrorKind::NotFound => {
-                    IoError::not_found(&self.path, format!("{who}: image {} not found", file.display()))
-                }
-                _ => IoError::os(&file, "read", e),
-            })?;
+            if !source::is_file(&file) {
+                return Err(IoError::not_found(&self.path, format!("{who}: image {} not found", file.display())));
+            }
+            // The encoded file within the decoded budget's bound (a
+            // compressed image is smaller than its pixels).
+            let bytes = source::read_whole(&file, max_bytes)?;
             let tex = crate::mesh::decode_texture(&self.path, &who, &bytes, true, &mut budget)?;
             if let Some(first) = out.first()
                 && (first.width, first.height) != (tex.width, tex.height)

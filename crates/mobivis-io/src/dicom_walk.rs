@@ -86,6 +86,30 @@ fn short_vr(vr: &[u8]) -> bool {
     )
 }
 
+/// The size of one value of a binary VR: `dicom-parser` reads
+/// `length / size` values and leaves the rest of the element unread, so a
+/// length that is not a multiple of it would put the parser off by a few
+/// bytes, where it reads a header that the walk never checked.
+fn value_size(vr: &[u8]) -> Option<usize> {
+    match vr {
+        b"US" | b"SS" | b"OW" => Some(2),
+        b"UL" | b"SL" | b"FL" | b"OF" | b"OL" | b"AT" => Some(4),
+        b"FD" | b"OD" | b"SV" | b"UV" | b"OV" => Some(8),
+        _ => None,
+    }
+}
+
+/// The VR `dicom-parser` gives an element of an implicit-VR data set: OW
+/// for Pixel Data and overlays, else the standard dictionary's.
+fn implicit_vr(group: u16, elem: u16) -> Option<[u8; 2]> {
+    use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry};
+    if (group, elem) == (0x7FE0, 0x0010) || (group >> 8 == 0x60 && elem == 0x3000) {
+        return Some(*b"OW");
+    }
+    let entry = dicom_dictionary_std::StandardDataDictionary.by_tag(dicom_core::Tag(group, elem))?;
+    Some(entry.vr().relaxed().to_bytes())
+}
+
 /// Known VRs with a 4-byte length (anything else is read as UN).
 fn known_long_vr(vr: &[u8]) -> bool {
     matches!(vr, b"OB" | b"OD" | b"OF" | b"OL" | b"OV" | b"OW" | b"SQ" | b"SV" | b"UC" | b"UN" | b"UR" | b"UT" | b"UV")
@@ -165,6 +189,15 @@ impl Walker<'_> {
                     return Err(format!(
                         "element ({group:04X},{elem:04X}) at byte {start} claims {len} bytes but only {} remain",
                         end - pos
+                    ));
+                }
+                let parsed_vr = vr.or_else(|| implicit_vr(group, elem));
+                if let Some(size) = parsed_vr.as_ref().and_then(|v| value_size(v))
+                    && !len.is_multiple_of(size)
+                {
+                    return Err(format!(
+                        "element ({group:04X},{elem:04X}) at byte {start} is {} with {len} bytes, not a multiple of {size}",
+                        String::from_utf8_lossy(parsed_vr.as_ref().map_or(&b"??"[..], |v| &v[..]))
                     ));
                 }
                 let is_item = len >= 4 && self.u16(pos) == 0xFFFE && self.u16(pos + 2) == 0xE000;

@@ -122,13 +122,13 @@ pub fn read_env_image(path: &Path, opts: &ReadOptions) -> Result<HdrImage, IoErr
 /// [`read_env_image`], also returning the clamp count, the peak value and
 /// the Radiance exposure.
 pub fn read_env_image_with_report(path: &Path, opts: &ReadOptions) -> Result<(HdrImage, EnvReadReport), IoError> {
-    if path.is_dir() {
+    if crate::source::is_dir(path) {
         return Err(IoError::invalid_argument(
             path,
             "is a folder; a folder of six cube faces is read with the Faces environment layout",
         ));
     }
-    if !path.exists() {
+    if !crate::source::exists(path) {
         return Err(IoError::not_found(path, "file not found"));
     }
     let (mut img, exposure) = match EnvFormat::detect(path) {

@@ -76,6 +76,27 @@ impl Store {
     }
 }
 
+/// Refuses headers whose blocks may be larger than the cap (64 KiB at
+/// least): the decoder reserves up to a header's largest block for each
+/// block it reads, in every layer (the fuzzer found a 1.4 GB reservation
+/// in a 200-byte file).
+fn check_blocks(path: &Path, opts: &ReadOptions, meta: &MetaData) -> Result<(), IoError> {
+    use exr::meta::BlockDescription;
+    for h in &meta.headers {
+        let pixels = match h.blocks {
+            BlockDescription::Tiles(t) => t.tile_size.width() as u128 * t.tile_size.height() as u128,
+            BlockDescription::ScanLines => h.compression.scan_lines_per_block() as u128 * h.layer_size.width() as u128,
+        };
+        let bytes = pixels * h.channels.bytes_per_pixel as u128;
+        // A block may be larger than a small image (16 lines of a 4-line
+        // one): a floor keeps tiny caps usable.
+        if bytes > u128::from(opts.max_bytes.max(64 << 10)) {
+            return Err(IoError::too_large(path, "an OpenEXR block", bytes, opts.max_bytes));
+        }
+    }
+    Ok(())
+}
+
 /// Reads the first RGB layer (else the first luminance layer, as grey).
 pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<HdrImage, IoError> {
     let file = open(path)?;
@@ -106,6 +127,7 @@ pub(crate) fn read(path: &Path, opts: &ReadOptions) -> Result<HdrImage, IoError>
         return Err(IoError::malformed(path, format!("OpenEXR data window {w}×{h} is empty or too large")));
     }
     check_cap(path, opts, w as u64, h as u64, 1)?;
+    check_blocks(path, opts, &meta)?;
     drop(meta);
 
     let create = |res: Vec2<usize>| Store { width: res.width(), total: res.area(), px: Vec::new() };

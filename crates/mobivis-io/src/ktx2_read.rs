@@ -55,6 +55,41 @@ pub fn read_ktx2_cubemap_rgba(path: &Path) -> Result<(Cubemap, Cubemap), IoError
     Ok((rgb, alpha.expect("read_cube reads the alpha when asked")))
 }
 
+/// `ktx2::Reader::new` on `bytes`, after refusing what it would panic on:
+/// a Data Format Descriptor shorter than its own length field (a slice out
+/// of range) and a basic descriptor block with a texel block dimension of
+/// 256 (`dim + 1` overflows: a panic, and in a page the whole module aborts).
+pub(crate) fn parse<'a>(path: &Path, bytes: &'a [u8]) -> Result<ktx2::Reader<&'a [u8]>, IoError> {
+    check_dfd(bytes).map_err(|m| IoError::malformed(path, format!("not a valid KTX2 file: {m}")))?;
+    ktx2::Reader::new(bytes).map_err(|e| IoError::malformed(path, format!("not a valid KTX2 file: {e:?}")))
+}
+
+fn check_dfd(b: &[u8]) -> Result<(), String> {
+    let u32_at = |at: usize| b.get(at..at + 4).map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]));
+    let (Some(offset), Some(length)) = (u32_at(48), u32_at(52)) else { return Ok(()) };
+    let start = offset as usize;
+    let Some(end) = start.checked_add(length as usize).filter(|&e| e <= b.len()) else {
+        return Ok(()); // the reader refuses it
+    };
+    if length < 4 {
+        return Err(format!("its data format descriptor is {length} bytes, less than its own length field"));
+    }
+    let mut at = start + 4;
+    while at.checked_add(8).is_some_and(|e| e <= end) {
+        let head = u32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]]);
+        let size = usize::from(u16::from_le_bytes([b[at + 6], b[at + 7]]));
+        // Vendor 0 (Khronos), descriptor type 0: a basic block.
+        if head == 0 && b.get(at + 12..at + 16).is_some_and(|d| d.contains(&255)) {
+            return Err("a texel block dimension of 256 in its data format descriptor".into());
+        }
+        if size == 0 {
+            break;
+        }
+        at += size;
+    }
+    Ok(())
+}
+
 /// Reads a cubemap with all its mip levels; blocks in the format of `codec`
 /// are decoded with it.
 pub fn read_ktx2_cubemap_with(path: &Path, codec: Option<&dyn BlockCodec>) -> Result<Cubemap, IoError> {
@@ -64,8 +99,7 @@ pub fn read_ktx2_cubemap_with(path: &Path, codec: Option<&dyn BlockCodec>) -> Re
 /// The cubemap, and with `alpha` (RGBA16F only) its alpha as a second one.
 fn read_cube(path: &Path, codec: Option<&dyn BlockCodec>, alpha: bool) -> Result<(Cubemap, Option<Cubemap>), IoError> {
     let bytes = open(path)?;
-    let reader =
-        ktx2::Reader::new(&bytes[..]).map_err(|e| IoError::malformed(path, format!("not a valid KTX2 file: {e:?}")))?;
+    let reader = parse(path, &bytes)?;
     let h = reader.header();
     let format = h.format.ok_or_else(|| IoError::unsupported(path, "KTX2 without a format (supercompressed)"))?;
     if h.face_count != 6 || h.pixel_width != h.pixel_height || h.pixel_depth != 0 || h.layer_count > 1 {
@@ -125,8 +159,7 @@ fn read_cube(path: &Path, codec: Option<&dyn BlockCodec>, alpha: bool) -> Result
 /// Reads a one-level RG16F 2D table (the DFG LUT): `(width, height, texels)`.
 pub fn read_ktx2_rg16f(path: &Path) -> Result<(u32, u32, Vec<[f32; 2]>), IoError> {
     let bytes = open(path)?;
-    let reader =
-        ktx2::Reader::new(&bytes[..]).map_err(|e| IoError::malformed(path, format!("not a valid KTX2 file: {e:?}")))?;
+    let reader = parse(path, &bytes)?;
     let h = reader.header();
     if h.format != Some(ktx2::Format::R16G16_SFLOAT) || h.face_count != 1 || h.pixel_depth != 0 {
         return Err(IoError::unsupported(path, "expected a 2D R16G16_SFLOAT table"));

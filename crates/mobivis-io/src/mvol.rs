@@ -341,8 +341,7 @@ pub fn read_mvol(path: &Path) -> Result<(VolumeAsset, MvolSource), IoError> {
     }
     let kpath = dir.join(&m.texels.file);
     let file = crate::source::read_whole(&kpath, MAX_TEXELS.min(bytes + (1 << 20)))?;
-    let reader = ktx2::Reader::new(&file[..])
-        .map_err(|e| IoError::malformed(&kpath, format!("not a valid KTX2 file: {e:?}")))?;
+    let reader = crate::ktx2_read::parse(&kpath, &file)?;
     let kh = reader.header();
     let (depth, layers) = match layout {
         VolumeLayout::Texture3d => (l, 0),

@@ -20,7 +20,9 @@
 //!   (`docs/remote-protocol.md` is the user's copy);
 //! - [`catalog`]: the datasets under `--data`, chosen **by name** — clients
 //!   never send paths;
-//! - [`auth`]: the token, compared in constant time;
+//! - [`auth`]: the token, compared in constant time; [`limits`]: the
+//!   wrong-token limit per address and the cap on what a session may have
+//!   queued unsent;
 //! - [`encode`]: RGBA frames to JPEG; [`metrics`]: Prometheus text;
 //! - [`bench`]: the WebSocket clients of `mobivis bench remote`.
 //!
@@ -33,6 +35,7 @@ pub mod auth;
 pub mod bench;
 pub mod catalog;
 pub mod encode;
+pub mod limits;
 pub mod metrics;
 pub mod protocol;
 pub mod render;

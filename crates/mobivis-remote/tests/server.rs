@@ -1,140 +1,20 @@
 //! The render server end to end on loopback, with a Rust WebSocket client
 //! (tokio-tungstenite): auth, the first frame, what it shows against the
-//! CPU reference, bad input, the session cap, idle timeouts, and 8
-//! sessions at once for 30 s (`MOBIVIS_REMOTE_SOAK_S` to change).
+//! CPU reference, bad input, the session cap, idle timeouts, and 16
+//! sessions at once for 30 s (`MOBIVIS_REMOTE_SOAK_S` to change). Slow,
+//! abusive and vanishing clients are in `abuse.rs`.
+
+mod common;
 
 use std::collections::HashMap;
-use std::io::{Read, Write};
 use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+use common::*;
 use futures_util::{SinkExt, StreamExt};
-use mobivis_remote::auth::Token;
-use mobivis_remote::server::{RunningServer, ServerConfig};
 use mobivis_remote::session::View;
 use serde_json::{Value, json};
-use tokio::net::TcpStream;
-use tokio_tungstenite::tungstenite::client::IntoClientRequest;
-use tokio_tungstenite::tungstenite::{self, Message};
-use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
-
-const TOKEN: &str = "test-token-0123456789abcdef";
-
-/// A data folder with one phantom volume (48³ Shepp-Logan, NRRD float).
-fn data_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("mobivis-remote-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    mobivis_io::write_nrrd_f32(&dir.join("phantom.nrrd"), &phantom()).unwrap();
-    std::fs::write(dir.join("cube.obj"), CUBE_OBJ).unwrap();
-    dir
-}
-
-/// A unit cube, 12 triangles, outward winding.
-const CUBE_OBJ: &str = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\nv -1 -1 1\nv 1 -1 1\nv 1 1 1\nv -1 1 1\n\
-f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 4 8 7\nf 4 7 3\nf 1 5 8\nf 1 8 4\nf 2 3 7\nf 2 7 6\n";
-
-fn phantom() -> mobivis_data::Volume {
-    mobivis_data::synthetic::shepp_logan(48)
-}
-
-/// A server on an ephemeral loopback port, or `None` (skipped) without a GPU.
-fn server(tag: &str, f: impl FnOnce(&mut ServerConfig)) -> Option<RunningServer> {
-    mobivis_gpu::test_gpu()?;
-    let mut c = ServerConfig {
-        data: data_dir(tag),
-        bind: SocketAddr::from(([127, 0, 0, 1], 0)),
-        token: Some(Token::new(TOKEN).unwrap()),
-        ..Default::default()
-    };
-    f(&mut c);
-    Some(mobivis_remote::server::start(c).expect("server starts"))
-}
-
-type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
-
-async fn connect(addr: SocketAddr) -> Ws {
-    let (ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/ws?token={TOKEN}")).await.expect("connects");
-    ws
-}
-
-/// What the server sent, a frame or slice status joined to its image.
-#[derive(Debug)]
-enum Event {
-    Json(Value),
-    Image(Value, Vec<u8>),
-    Closed(Option<u16>),
-}
-
-async fn next(ws: &mut Ws) -> Event {
-    let read = async {
-        loop {
-            match ws.next().await {
-                None => return Event::Closed(None),
-                Some(Err(_)) => return Event::Closed(None),
-                Some(Ok(Message::Close(c))) => return Event::Closed(c.map(|c| c.code.into())),
-                Some(Ok(Message::Text(t))) => {
-                    let v: Value = serde_json::from_str(t.as_str()).expect("the server sends JSON text");
-                    if v["type"] == "frame" || v["type"] == "slice" {
-                        match ws.next().await {
-                            Some(Ok(Message::Binary(b))) => return Event::Image(v, b.to_vec()),
-                            other => panic!("a {} status is followed by its image, not {other:?}", v["type"]),
-                        }
-                    }
-                    return Event::Json(v);
-                }
-                Some(Ok(_)) => continue,
-            }
-        }
-    };
-    tokio::time::timeout(Duration::from_secs(60), read).await.expect("the server answers within 60 s")
-}
-
-async fn send(ws: &mut Ws, v: Value) {
-    ws.send(Message::Text(v.to_string().into())).await.unwrap();
-}
-
-/// Reads until `want` matches, acking frames on the way; returns the match.
-async fn until(ws: &mut Ws, mut want: impl FnMut(&Event) -> bool) -> Event {
-    loop {
-        let e = next(ws).await;
-        if let Event::Image(s, _) = &e
-            && s["type"] == "frame"
-        {
-            send(ws, json!({"type": "ack", "frame": s["frame"]})).await;
-        }
-        if want(&e) {
-            return e;
-        }
-        if let Event::Closed(c) = e {
-            panic!("closed ({c:?}) before the expected message");
-        }
-    }
-}
-
-fn http_status(addr: SocketAddr, path: &str, auth: Option<&str>) -> (u16, String) {
-    let mut s = std::net::TcpStream::connect(addr).unwrap();
-    let auth = auth.map(|t| format!("Authorization: Bearer {t}\r\n")).unwrap_or_default();
-    write!(s, "GET {path} HTTP/1.1\r\nHost: {addr}\r\n{auth}Connection: close\r\n\r\n").unwrap();
-    let mut text = String::new();
-    s.read_to_string(&mut text).unwrap();
-    let code = text.split(' ').nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
-    (code, text)
-}
-
-fn ws_refusal(addr: SocketAddr, url: &str, header: Option<&str>) -> u16 {
-    let mut req = format!("ws://{addr}{url}").into_client_request().unwrap();
-    if let Some(h) = header {
-        req.headers_mut().insert("Authorization", h.parse().unwrap());
-    }
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
-    match rt.block_on(tokio_tungstenite::connect_async(req)) {
-        Ok(_) => 101,
-        Err(tungstenite::Error::Http(r)) => r.status().as_u16(),
-        Err(e) => panic!("{e}"),
-    }
-}
+use tokio_tungstenite::tungstenite::Message;
 
 #[test]
 fn a_wrong_or_missing_token_gets_401_on_http_and_on_the_websocket() {
@@ -465,10 +345,11 @@ async fn soak_client(addr: SocketAddr, secs: f64, index: usize) -> (Vec<f64>, u6
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn eight_sessions_for_thirty_seconds_drop_none_and_answer_every_input() {
+async fn sixteen_sessions_for_thirty_seconds_drop_none_and_answer_every_input() {
     let Some(srv) = server("soak", |_| {}) else { return };
     let secs: f64 = std::env::var("MOBIVIS_REMOTE_SOAK_S").ok().and_then(|s| s.parse().ok()).unwrap_or(30.0);
-    let tasks: Vec<_> = (0..8).map(|i| tokio::spawn(soak_client(srv.addr, secs, i))).collect();
+    let rss_start = rss_bytes();
+    let tasks: Vec<_> = (0..16).map(|i| tokio::spawn(soak_client(srv.addr, secs, i))).collect();
     let mut all = Vec::new();
     let (mut inputs, mut frames) = (0, 0);
     for t in tasks {
@@ -478,14 +359,17 @@ async fn eight_sessions_for_thirty_seconds_drop_none_and_answer_every_input() {
         inputs += n;
         frames += f;
     }
+    let rss_end = rss_bytes();
     all.sort_by(f64::total_cmp);
     let p = |q: f64| all[((all.len() - 1) as f64 * q).round() as usize];
     println!(
-        "8 sessions × {secs} s at 160×120: {inputs} inputs, {frames} frames, input-to-frame latency p50 {:.1} ms, \
-         p95 {:.1} ms (client-measured)",
+        "16 sessions × {secs} s at 160×120: {inputs} inputs, {frames} frames, input-to-frame latency p50 {:.1} ms, \
+         p95 {:.1} ms (client-measured); RSS {:.0} MB at the start, {:.0} MB at the end",
         p(0.5),
-        p(0.95)
+        p(0.95),
+        rss_start as f64 / 1e6,
+        rss_end as f64 / 1e6
     );
-    assert!(srv.metrics().contains("mobivis_sessions_total 8"));
+    assert!(srv.metrics().contains("mobivis_sessions_total 16"));
     srv.shutdown();
 }

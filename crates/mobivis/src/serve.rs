@@ -46,6 +46,19 @@ pub(crate) struct ServeArgs {
     /// Never send a dataset's files to the page (no local rendering): the voxels stay on this server.
     #[arg(long)]
     pub(crate) remote_only: bool,
+    /// GPU memory the datasets shown at once may take, in MiB (volume textures and mesh buffers): a dataset that
+    /// would pass it is a GPU out-of-memory error, which ends that session with a message (the others go on).
+    /// Default: no limit but the device's.
+    #[arg(long, value_name = "MB")]
+    pub(crate) gpu_memory: Option<u64>,
+    /// Close a session (code 1008) whose unsent frames and messages pass this many MiB: a client that stopped
+    /// reading.
+    #[arg(long, default_value_t = 32, value_name = "MB")]
+    pub(crate) max_queued_mb: usize,
+    /// Behind a reverse proxy (nginx, deploy/): take each client's address from the proxy's X-Real-IP header, so
+    /// that the wrong-token limit (20 a minute per address, then 429) counts clients, not the proxy.
+    #[arg(long)]
+    pub(crate) trust_proxy: bool,
 }
 
 impl ServeArgs {
@@ -64,6 +77,12 @@ impl ServeArgs {
         }
         if self.idle_timeout == 0 {
             return Err(bad("--idle-timeout must be at least 1 second"));
+        }
+        if self.gpu_memory == Some(0) {
+            return Err(bad("--gpu-memory must be at least 1 MB"));
+        }
+        if self.max_queued_mb == 0 {
+            return Err(bad("--max-queued-mb must be at least 1 MB"));
         }
         let data = match &self.data {
             Some(d) => d.clone(),
@@ -92,6 +111,9 @@ impl ServeArgs {
             default_dataset: self.dataset.clone(),
             web: if self.remote_only { None } else { web },
             share_data: !self.remote_only,
+            gpu_memory: self.gpu_memory.map(|mb| mb.saturating_mul(1 << 20)),
+            max_queued_bytes: self.max_queued_mb.saturating_mul(1 << 20),
+            trust_proxy: self.trust_proxy,
         })
     }
 }

@@ -232,7 +232,7 @@ fn uri_bytes(path: &Path, uri: &str, what: &str, budget: &mut Budget) -> Result<
             .map_err(|e| IoError::malformed(path, format!("{what}: bad base64 in data: URI ({e})")));
     }
     let file = resolve_beside(path, uri, true)?;
-    if !file.is_file() {
+    if !crate::source::is_file(&file) {
         return Err(IoError::not_found(path, format!("{what}: file {} not found", shown(&file))));
     }
     read_file(path, &file, budget)

@@ -164,7 +164,7 @@ pub fn read_mesh_y_up(path: &Path, opts: &MeshOptions, z_up: Option<bool>) -> Re
 
 /// [`read_mesh`], also returning what the reader found and fixed.
 pub fn read_mesh_with_report(path: &Path, opts: &MeshOptions) -> Result<(Scene, MeshReport), IoError> {
-    if path.is_dir() {
+    if crate::source::is_dir(path) {
         return Err(IoError::invalid_argument(path, "is a folder, not a mesh file"));
     }
     let mut budget = Budget::new(opts.max_bytes);

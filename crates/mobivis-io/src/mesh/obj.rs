@@ -48,6 +48,10 @@ pub(super) fn read(path: &Path, bytes: &[u8], budget: &mut Budget, report: &mut 
             }
         };
         *mtl_budget.borrow_mut() = local.left();
+        if let Err(why) = check_mtl(&text) {
+            mtl_notes.borrow_mut().push(format!("material library {}: {why}", shown(&file)));
+            return Err(tobj::LoadError::MaterialParseError);
+        }
         let r = catch_unwind(AssertUnwindSafe(|| tobj::load_mtl_buf(&mut Cursor::new(&text[..]))));
         match r {
             Ok(Ok(m)) => Ok(m),
@@ -124,6 +128,22 @@ pub(super) fn read(path: &Path, bytes: &[u8], budget: &mut Budget, report: &mut 
     Ok(scene)
 }
 
+/// Refuses what `tobj`'s MTL parser would panic on (natively the panic is
+/// caught, but in a page a panic aborts the whole module): a colour
+/// (`Ka`, `Kd`, `Ks`, `Ke`) with fewer than three numbers.
+fn check_mtl(text: &[u8]) -> Result<(), String> {
+    for (no, line) in text.split(|&b| b == b'\n').enumerate() {
+        let Ok(line) = std::str::from_utf8(line) else { continue };
+        let mut words = line.split_whitespace();
+        if let Some(key @ ("Ka" | "Kd" | "Ks" | "Ke")) = words.next()
+            && words.count() < 3
+        {
+            return Err(format!("line {}: {key} needs three numbers (r g b)", no + 1));
+        }
+    }
+    Ok(())
+}
+
 /// Checks every index of the `f` / `l` / `p` statements against the
 /// positions, texture coordinates and normals defined before it (OBJ
 /// indices are 1-based, negative ones count back), for a message with the
@@ -190,7 +210,7 @@ fn load_texture(
         return Some(TextureRef::new(i));
     }
     let loaded = resolve_beside(path, &name, false).and_then(|file| {
-        if !file.is_file() {
+        if !crate::source::is_file(&file) {
             return Err(IoError::not_found(path, format!("texture {} not found", shown(&file))));
         }
         let bytes = read_file(path, &file, budget)?;

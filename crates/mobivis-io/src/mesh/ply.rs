@@ -345,6 +345,10 @@ pub(super) fn read(path: &Path, bytes: &[u8], budget: &mut Budget, report: &mut 
                                 at(&format!("a list of {k} items runs past the end of the file")),
                             ));
                         }
+                        // A list has no value of its own: a placeholder keeps
+                        // `row` indexed by property (a vertex element with a
+                        // list before its coordinates, found by the fuzzer).
+                        row.push(f64::NAN);
                         let keep = Some(pi) == face_list;
                         if keep {
                             list.clear();

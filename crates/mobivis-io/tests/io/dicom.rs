@@ -204,3 +204,36 @@ fn deflated_data_set() {
     assert!(std::fs::metadata(&p).unwrap().len() < 200_000);
     assert_err(&p, read_small(&p), "memory cap");
 }
+
+/// `bytes` with `element` inserted just before Pixel Data.
+fn with_element_before_pixels(bytes: &[u8], element: &[u8]) -> Vec<u8> {
+    let at = bytes.windows(4).rposition(|w| w == [0xE0, 0x7F, 0x10, 0x00]).expect("pixel data");
+    [&bytes[..at], element, &bytes[at..]].concat()
+}
+
+/// A binary value whose length is not a multiple of its value size (a UL
+/// of 2 bytes): `dicom-parser` reads `length / 4` values and goes on 2 bytes
+/// early, where the fuzzer found it reading a header that claimed 824 MB
+/// (fuzz/regressions/dicom). The walk refuses it first, in explicit VR and
+/// in implicit VR (where the VR is the dictionary's).
+#[test]
+fn binary_values_of_a_length_off_their_size_are_refused() {
+    let d = TempDir::new("dcm-misaligned");
+    let explicit = Dcm::new(2, 2, &[0; 4]).bytes();
+    // (0008,1161) Simple Frame List, UL, 2 bytes.
+    let el = [0x08, 0x00, 0x61, 0x11, b'U', b'L', 2, 0, 4, 0];
+    let p = d.write("explicit.dcm", &with_element_before_pixels(&explicit, &el));
+    assert_err(&p, read(&p), "(0008,1161) at byte");
+    let e = read(&p).unwrap_err().to_string();
+    assert!(e.contains("UL with 2 bytes, not a multiple of 4"), "{e}");
+    let mut implicit = Dcm::new(2, 2, &[0; 4]);
+    implicit.ts = "1.2.840.10008.1.2";
+    let el = [0x08, 0x00, 0x61, 0x11, 6, 0, 0, 0, 1, 0, 0, 0, 2, 0];
+    let p = d.write("implicit.dcm", &with_element_before_pixels(&implicit.bytes(), &el));
+    let e = read(&p).unwrap_err().to_string();
+    assert!(e.contains("UL with 6 bytes, not a multiple of 4"), "{e}");
+    // The same element of a whole number of values reads.
+    let el = [0x08, 0x00, 0x61, 0x11, b'U', b'L', 4, 0, 4, 0, 0, 0];
+    let p = d.write("fine.dcm", &with_element_before_pixels(&explicit, &el));
+    read(&p).expect("a UL of 4 bytes is fine");
+}

@@ -12,22 +12,24 @@
 //!
 //! Every request without the token gets 401 before anything else happens.
 //!
-//! **Scheduling.** The render thread takes the sessions round-robin: each
-//! turn renders one frame (one interactive frame or one refinement pass)
-//! for the next session that has one due and room under its flow control,
-//! so a session refining a still image never holds the GPU while another
-//! waits with a moved camera for more than one frame.
+//! **Scheduling.** Each turn of the render thread renders one frame (one
+//! interactive frame or one refinement pass) or one MPR slice, for a
+//! session that has one due and room under its flow control: the one that
+//! used the thread least lately (round-robin among equals). A session
+//! refining a still image never holds the GPU while another waits with a
+//! moved camera for more than one turn, and a session whose turns are
+//! expensive gets the same share of the thread as the others, not more.
 
-use std::collections::{BTreeMap, HashMap};
-use std::net::SocketAddr;
+use std::collections::BTreeMap;
+use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
-use std::sync::{Arc, Condvar, Mutex, MutexGuard, Weak};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use axum::Router;
 use axum::body::Bytes;
 use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
-use axum::extract::{Request, State};
+use axum::extract::{ConnectInfo, Request, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
@@ -38,14 +40,14 @@ use mobivis_gpu::Gpu;
 use mobivis_render::VolumeRaycaster;
 use tokio::sync::mpsc;
 
+mod turns;
+
 use crate::auth::Token;
 use crate::catalog::Catalog;
-use crate::catalog::Kind;
+use crate::limits::{AuthLimiter, QueueMeter};
 use crate::metrics::Metrics;
-use crate::protocol::{DatasetInfo, DatasetMessage, MAX_MESSAGE_BYTES, PROTOCOL_VERSION, ServerMessage};
-use crate::render::{LoadedMesh, LoadedVolume, RenderError, SessionRender, load_volume, sky_environment};
-use crate::session::{Session, SessionError, TfChoice, View};
-use mobivis_render::scene::SceneEnvironment;
+use crate::protocol::{DatasetInfo, MAX_MESSAGE_BYTES, PROTOCOL_VERSION, ServerMessage};
+use crate::session::{Session, SessionError};
 
 /// WebSocket messages over this many bytes close the connection (code
 /// 1009); between [`MAX_MESSAGE_BYTES`] and this they get a `too-large`
@@ -76,6 +78,15 @@ pub struct ServerConfig {
     /// Whether the page may download a dataset's files to render it on the
     /// device (local mode); `false` keeps the voxels on the server.
     pub share_data: bool,
+    /// Bytes of GPU memory the datasets loaded at once may take (volume
+    /// textures, mesh buffers); a load past it is a GPU out-of-memory
+    /// error, which ends that session. `None`: no limit but the device's.
+    pub gpu_memory: Option<u64>,
+    /// Bytes a session may have queued unsent before it is closed (1008).
+    pub max_queued_bytes: usize,
+    /// Behind a reverse proxy: take the client's address (for the
+    /// wrong-token limit) from the proxy's `X-Real-IP` header.
+    pub trust_proxy: bool,
 }
 
 impl Default for ServerConfig {
@@ -90,6 +101,9 @@ impl Default for ServerConfig {
             default_dataset: None,
             web: None,
             share_data: true,
+            gpu_memory: None,
+            max_queued_bytes: crate::limits::MAX_QUEUED_BYTES,
+            trust_proxy: false,
         }
     }
 }
@@ -126,9 +140,50 @@ enum Out {
     Close(u16, &'static str),
 }
 
+impl Out {
+    /// Bytes it holds (what the session's queue cap counts).
+    fn len(&self) -> usize {
+        match self {
+            Out::Text(t) => t.len(),
+            Out::Binary(b) => b.len(),
+            Out::Close(..) => 0,
+        }
+    }
+}
+
 struct Slot {
     session: Session,
     out: mpsc::UnboundedSender<Out>,
+    /// Bytes queued on `out` and not yet written to the socket.
+    meter: QueueMeter,
+    /// Closed by the server (a GPU error, a queue over its cap): nothing
+    /// more is rendered or queued for it.
+    ended: bool,
+}
+
+impl Slot {
+    /// Queues `m` unless the session's unsent bytes would pass `cap`; then
+    /// the session is closed with 1008 instead (once).
+    fn push(&mut self, m: Out, cap: usize, metrics: &Metrics) {
+        if self.ended {
+            return;
+        }
+        let n = m.len();
+        if matches!(m, Out::Close(..)) || self.meter.take(n, cap) {
+            if self.out.send(m).is_err() {
+                self.meter.give(n);
+            }
+            return;
+        }
+        metrics.error("slow-client");
+        self.end(Out::Close(1008, "client too slow: too much unsent"));
+    }
+
+    /// Ends the session from the server's side with `close`.
+    fn end(&mut self, close: Out) {
+        self.ended = true;
+        let _ = self.out.send(close);
+    }
 }
 
 #[derive(Default)]
@@ -142,6 +197,7 @@ pub(crate) struct Shared {
     state: Mutex<HubState>,
     wake: Condvar,
     metrics: Metrics,
+    auth: AuthLimiter,
     pub(crate) catalog: Catalog,
     pub(crate) token: Token,
     pub(crate) config: ServerConfig,
@@ -157,11 +213,33 @@ impl Shared {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Sends `m` to session `id` (if it is still there).
+    /// Sends `m` to session `id` (if it is still there), within its queue cap.
     fn send(&self, id: u64, m: Out) {
-        if let Some(s) = self.lock().sessions.get(&id) {
-            let _ = s.out.send(m);
+        let cap = self.config.max_queued_bytes;
+        if let Some(s) = self.lock().sessions.get_mut(&id) {
+            s.push(m, cap, &self.metrics);
         }
+    }
+
+    /// Ends session `id` after a failure of the server's (a GPU error):
+    /// the error message, then a close (1011); the other sessions go on.
+    fn end_session(&self, id: u64, code: &str, message: String) {
+        tracing_line(id, &message);
+        self.send_error(id, code, message);
+        if let Some(s) = self.lock().sessions.get_mut(&id) {
+            s.end(Out::Close(1011, "the server failed on this session (GPU error)"));
+        }
+    }
+
+    /// The Prometheus text: the counters, and the bytes queued unsent now.
+    fn metrics_text(&self) -> String {
+        let queued: usize = self.lock().sessions.values().map(|s| s.meter.queued()).sum();
+        let mut t = self.metrics.render();
+        t.push_str(&format!(
+            "# HELP mobivis_queued_bytes Bytes queued for the sessions' sockets and not yet written.\n\
+             # TYPE mobivis_queued_bytes gauge\nmobivis_queued_bytes {queued}\n"
+        ));
+        t
     }
 
     fn send_json(&self, id: u64, m: &ServerMessage) {
@@ -172,6 +250,12 @@ impl Shared {
         self.metrics.error(code);
         self.send_json(id, &ServerMessage::Error { code: code.into(), message });
     }
+}
+
+/// A session's end on the server's side, on standard error (the server
+/// has no other log).
+fn tracing_line(id: u64, message: &str) {
+    eprintln!("mobivis serve: session {id} ended: {message}");
 }
 
 fn json(m: &ServerMessage) -> String {
@@ -205,7 +289,7 @@ impl RunningServer {
 
     /// The Prometheus text of its metrics now.
     pub fn metrics(&self) -> String {
-        self.shared.metrics.render()
+        self.shared.metrics_text()
     }
 
     /// The data folder it serves.
@@ -286,6 +370,7 @@ pub fn start(config: ServerConfig) -> Result<RunningServer, ServerError> {
         state: Mutex::new(HubState::default()),
         wake: Condvar::new(),
         metrics: Metrics::default(),
+        auth: AuthLimiter::default(),
         catalog,
         token: token.clone(),
         config,
@@ -302,7 +387,7 @@ pub fn start(config: ServerConfig) -> Result<RunningServer, ServerError> {
             match opened {
                 Ok((gpu, caster)) => {
                     let _ = ready_tx.send(Ok(gpu.capabilities().clone()));
-                    render_loop(&sh, &gpu, &caster);
+                    turns::render_loop(&sh, &gpu, &caster);
                 }
                 Err(e) => {
                     let _ = ready_tx.send(Err(e));
@@ -331,7 +416,7 @@ pub fn start(config: ServerConfig) -> Result<RunningServer, ServerError> {
                 let listener = tokio::net::TcpListener::from_std(listener).map_err(|e| e.to_string())?.tap_io(|tcp| {
                     let _ = tcp.set_nodelay(true);
                 });
-                axum::serve(listener, app)
+                axum::serve(listener, app.into_make_service_with_connect_info::<SocketAddr>())
                     .with_graceful_shutdown(async move {
                         let _ = shutdown_rx.await;
                     })
@@ -361,14 +446,49 @@ fn router(shared: Arc<Shared>) -> Router {
         .with_state(shared)
 }
 
-/// Refuses requests without the token (401); adds the security headers to
-/// every response.
+/// The address a request comes from: the peer's, or behind a trusted
+/// proxy the one its `X-Real-IP` (else the last `X-Forwarded-For`) names.
+fn client_ip(sh: &Shared, req: &Request) -> Option<IpAddr> {
+    let peer = req.extensions().get::<ConnectInfo<SocketAddr>>().map(|c| c.0.ip());
+    if !sh.config.trust_proxy {
+        return peer;
+    }
+    let h = req.headers();
+    let real = h.get("x-real-ip").and_then(|v| v.to_str().ok()).and_then(|v| v.trim().parse().ok());
+    let forwarded = || {
+        let v = h.get("x-forwarded-for")?.to_str().ok()?;
+        v.rsplit(',').next()?.trim().parse().ok()
+    };
+    real.or_else(forwarded).or(peer)
+}
+
+/// Refuses requests without the token (401) and, from an address that sent
+/// too many wrong ones lately, every request (429 with `Retry-After`,
+/// [`crate::limits`]); adds the security headers to every response.
 async fn guard(State(sh): State<Arc<Shared>>, req: Request, next: Next) -> Response {
+    let ip = client_ip(&sh, &req);
+    let now = Instant::now();
     let query = req.uri().query();
     let auth = req.headers().get(header::AUTHORIZATION).and_then(|v| v.to_str().ok());
-    let mut res = if sh.token.admits(query, auth) {
+    let blocked = ip.and_then(|ip| sh.auth.blocked(ip, now));
+    let mut res = if let Some(wait) = blocked {
+        sh.metrics.error("auth-rate-limited");
+        let secs = wait.as_secs_f64().ceil().max(1.0) as u64;
+        let mut r = (
+            StatusCode::TOO_MANY_REQUESTS,
+            format!("429: too many wrong tokens from this address: retry in {secs} s\n"),
+        )
+            .into_response();
+        if let Ok(v) = HeaderValue::from_str(&secs.to_string()) {
+            r.headers_mut().insert(header::RETRY_AFTER, v);
+        }
+        r
+    } else if sh.token.admits(query, auth) {
         next.run(req).await
     } else {
+        if let Some(ip) = ip {
+            sh.auth.failed(ip, now);
+        }
         sh.metrics.error("unauthorized");
         let mut r = (
             StatusCode::UNAUTHORIZED,
@@ -409,7 +529,7 @@ async fn datasets(State(sh): State<Arc<Shared>>) -> Response {
 }
 
 async fn metrics(State(sh): State<Arc<Shared>>) -> Response {
-    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], sh.metrics.render()).into_response()
+    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], sh.metrics_text()).into_response()
 }
 
 /// Removes its session when dropped (also when an upgrade never happens).
@@ -441,19 +561,21 @@ async fn ws_upgrade(State(sh): State<Arc<Shared>>, ws: WebSocketUpgrade) -> Resp
         let (tx, rx) = mpsc::unbounded_channel();
         st.next_id += 1;
         let id = st.next_id;
-        st.sessions.insert(id, Slot { session: Session::new(Instant::now()), out: tx });
+        let slot = Slot { session: Session::new(Instant::now()), out: tx, meter: QueueMeter::default(), ended: false };
+        st.sessions.insert(id, slot);
         (id, rx)
     };
     sh.metrics.session_opened();
     let guard = SlotGuard { shared: sh.clone(), id };
+    let meter = sh.lock().sessions.get(&id).map(|s| s.meter.clone()).unwrap_or_default();
     ws.max_message_size(MAX_WS_MESSAGE).max_frame_size(MAX_WS_MESSAGE).on_upgrade(move |socket| async move {
-        run_session(socket, guard, rx).await;
+        run_session(socket, guard, rx, meter).await;
     })
 }
 
 /// One session's socket: the reader applies inputs, the writer forwards
 /// what the render thread (and the reader's errors) queue.
-async fn run_session(socket: WebSocket, guard: SlotGuard, mut rx: mpsc::UnboundedReceiver<Out>) {
+async fn run_session(socket: WebSocket, guard: SlotGuard, mut rx: mpsc::UnboundedReceiver<Out>, meter: QueueMeter) {
     let (sh, id) = (guard.shared.clone(), guard.id);
     let (mut sink, mut stream) = socket.split();
     let hello = ServerMessage::Hello {
@@ -468,8 +590,13 @@ async fn run_session(socket: WebSocket, guard: SlotGuard, mut rx: mpsc::Unbounde
     }
     // The first frame is due without any input.
     sh.wake.notify_all();
+    // The writer says when it stops (a close it sent, a dead socket), so
+    // the reader stops waiting for a client that will not answer.
+    let writer_done = Arc::new(tokio::sync::Notify::new());
+    let done = writer_done.clone();
     let writer = tokio::spawn(async move {
         while let Some(m) = rx.recv().await {
+            let n = m.len();
             let msg = match m {
                 Out::Text(t) => Message::Text(t.into()),
                 Out::Binary(b) => Message::Binary(Bytes::from(b)),
@@ -478,15 +605,22 @@ async fn run_session(socket: WebSocket, guard: SlotGuard, mut rx: mpsc::Unbounde
                     break;
                 }
             };
-            if sink.send(msg).await.is_err() {
+            let sent = sink.send(msg).await;
+            meter.give(n);
+            if sent.is_err() {
                 break;
             }
         }
+        done.notify_one();
     });
     let idle = sh.config.idle_timeout;
     let mut quiet_until = Instant::now();
     loop {
-        let next = match tokio::time::timeout(idle, stream.next()).await {
+        let next = tokio::select! {
+            n = tokio::time::timeout(idle, stream.next()) => n,
+            _ = writer_done.notified() => break,
+        };
+        let next = match next {
             Err(_) => {
                 sh.send(id, Out::Close(1000, "idle timeout"));
                 break;
@@ -495,9 +629,9 @@ async fn run_session(socket: WebSocket, guard: SlotGuard, mut rx: mpsc::Unbounde
         };
         let msg = match next {
             None | Some(Ok(Message::Close(_))) => break,
-            Some(Err(_)) => {
+            Some(Err(e)) => {
                 // Over MAX_WS_MESSAGE or a broken frame: close, said why.
-                sh.send(id, Out::Close(1009, "message too large or malformed"));
+                sh.send(id, ws_error_close(&e.to_string()));
                 break;
             }
             Some(Ok(m @ (Message::Text(_) | Message::Binary(_)))) => m,
@@ -529,308 +663,15 @@ async fn run_session(socket: WebSocket, guard: SlotGuard, mut rx: mpsc::Unbounde
     let _ = tokio::time::timeout(Duration::from_secs(2), writer).await;
 }
 
-/// What the render thread does next.
-enum Job {
-    /// Render the next frame of a session, first taking its new view.
-    Frame(u64, Option<(View, Option<(u64, Instant)>)>),
-    /// An MPR slice.
-    Slice(u64, crate::session::SliceRequest),
-}
-
-/// The render thread's state of one session.
-#[derive(Default)]
-struct RenderSlot {
-    render: SessionRender,
-    /// The newest numbered input the next sent frame answers.
-    answers: Option<(u64, Instant)>,
-    /// A dataset that failed to load (not retried until the view names another).
-    failed: Option<String>,
-    /// The transfer-function choice last applied.
-    tf: Option<crate::session::TfChoice>,
-}
-
-fn pick(st: &mut HubState, renders: &BTreeMap<u64, RenderSlot>, cursor: u64) -> Option<Job> {
-    let ids: Vec<u64> = st.sessions.range(cursor + 1..).chain(st.sessions.range(..=cursor)).map(|(k, _)| *k).collect();
-    for id in ids {
-        let slot = st.sessions.get_mut(&id)?;
-        let r = renders.get(&id);
-        let loaded = r.is_some_and(|r| r.render.loaded.is_some() || r.render.mesh().is_some());
-        if loaded && let Some(req) = slot.session.slice.take() {
-            return Some(Job::Slice(id, req));
-        }
-        if !slot.session.may_send() {
-            continue;
-        }
-        if let Some(v) = slot.session.take_view() {
-            return Some(Job::Frame(id, Some(v)));
-        }
-        if r.is_some_and(|r| r.render.has_work()) {
-            return Some(Job::Frame(id, None));
-        }
-    }
-    None
-}
-
-fn render_loop(sh: &Shared, gpu: &Gpu, caster: &VolumeRaycaster) {
-    let mut renders: BTreeMap<u64, RenderSlot> = BTreeMap::new();
-    let mut caches = Caches::default();
-    let mut cursor = 0u64;
-    loop {
-        let job = {
-            let mut st = sh.lock();
-            loop {
-                if st.shutdown {
-                    return;
-                }
-                renders.retain(|id, _| st.sessions.contains_key(id));
-                if let Some(job) = pick(&mut st, &renders, cursor) {
-                    break job;
-                }
-                st = sh.wake.wait_timeout(st, Duration::from_millis(200)).unwrap_or_else(|e| e.into_inner()).0;
-            }
-        };
-        caches.retain();
-        match job {
-            Job::Slice(id, req) => {
-                cursor = id;
-                match renders.get(&id).and_then(|r| r.render.loaded.clone()) {
-                    Some(l) => send_slice(sh, id, &l, &req),
-                    None => {
-                        sh.send_error(id, "not-supported", "MPR slices need a volume; this dataset is a mesh".into())
-                    }
-                }
-            }
-            Job::Frame(id, view) => {
-                cursor = id;
-                let slot = renders.entry(id).or_default();
-                if let Some((view, answers)) = view {
-                    if answers.is_some() {
-                        slot.answers = answers;
-                    }
-                    take_view(sh, gpu, caster, &mut caches, id, slot, &view);
-                }
-                frame(sh, gpu, caster, id, slot);
-            }
-        }
-    }
-}
-
-/// The datasets the render thread holds (weakly: a dataset no session
-/// shows is dropped) and the light of meshes (made on first use).
-#[derive(Default)]
-struct Caches {
-    volumes: HashMap<String, Weak<LoadedVolume>>,
-    meshes: HashMap<String, Weak<LoadedMesh>>,
-    sky: Option<SceneEnvironment>,
-}
-
-impl Caches {
-    fn retain(&mut self) {
-        self.volumes.retain(|_, w| w.strong_count() > 0);
-        self.meshes.retain(|_, w| w.strong_count() > 0);
-    }
-}
-
-/// A dataset loaded for a session.
-#[derive(Clone)]
-enum Shown {
-    Volume(Arc<LoadedVolume>),
-    Mesh(Arc<LoadedMesh>),
-}
-
-impl Shown {
-    fn of(r: &SessionRender) -> Option<Shown> {
-        r.loaded.clone().map(Shown::Volume).or_else(|| r.mesh().cloned().map(Shown::Mesh))
-    }
-
-    fn name(&self) -> &str {
-        match self {
-            Shown::Volume(v) => &v.name,
-            Shown::Mesh(m) => &m.name,
-        }
-    }
-}
-
-/// Applies a new view: the dataset it names loaded (or shared from the
-/// cache), the settings rebuilt; errors go to the session, which keeps
-/// showing what it showed.
-fn take_view(
-    sh: &Shared,
-    gpu: &Gpu,
-    caster: &VolumeRaycaster,
-    caches: &mut Caches,
-    id: u64,
-    slot: &mut RenderSlot,
-    view: &View,
-) {
-    let Some(name) = view.dataset.as_deref().or(sh.default_dataset()).map(String::from) else {
-        sh.send_error(id, "no-dataset", "the data folder holds no volume to show".into());
-        return;
-    };
-    let before = Shown::of(&slot.render);
-    let shown = match &before {
-        Some(b) if b.name() == name => Some(b.clone()),
-        // A dataset that failed is not retried until the view names another.
-        _ if slot.failed.as_deref() == Some(name.as_str()) => before.clone(),
-        _ => match load(sh, gpu, caches, &name) {
-            Ok(l) => {
-                slot.failed = None;
-                Some(l)
-            }
-            Err((code, message)) => {
-                slot.failed = Some(name);
-                sh.send_error(id, code, message);
-                before.clone()
-            }
-        },
-    };
-    let Some(shown) = shown else { return };
-    let new_data = before.as_ref().is_none_or(|b| b.name() != shown.name());
-    let applied = match &shown {
-        Shown::Volume(v) => slot.render.apply(gpu, caster, v.clone(), view),
-        Shown::Mesh(m) => slot.render.apply_mesh(gpu, m.clone(), view),
-    };
-    if let Err(e) = applied {
-        sh.send_error(id, e.code(), e.to_string());
-        return;
-    }
-    match &shown {
-        _ if new_data => send_dataset(sh, id, &shown, view),
-        Shown::Volume(v) if slot.tf.as_ref() != Some(&view.tf) && !matches!(view.tf, TfChoice::Custom(_)) => {
-            sh.send_json(id, &ServerMessage::Tf { tf: tf_value(v, &view.tf) });
-        }
-        _ => {}
-    }
-    slot.tf = Some(view.tf.clone());
-}
-
-fn load(sh: &Shared, gpu: &Gpu, caches: &mut Caches, name: &str) -> Result<Shown, (&'static str, String)> {
-    if let Some(l) = caches.volumes.get(name).and_then(Weak::upgrade) {
-        return Ok(Shown::Volume(l));
-    }
-    if let Some(l) = caches.meshes.get(name).and_then(Weak::upgrade) {
-        return Ok(Shown::Mesh(l));
-    }
-    let d = sh.catalog.get(name).map_err(|e| ("dataset", e.to_string()))?;
-    let max = sh.config.max_volume_bytes;
-    let fail = |e: RenderError| (e.code(), e.to_string());
-    if d.kind == Kind::Mesh {
-        let sky = caches.sky.get_or_insert_with(sky_environment);
-        let l = Arc::new(LoadedMesh::load(gpu, d, sky, max).map_err(fail)?);
-        caches.meshes.insert(name.to_string(), Arc::downgrade(&l));
-        return Ok(Shown::Mesh(l));
-    }
-    let l = Arc::new(load_volume(gpu, d, max).map_err(fail)?);
-    caches.volumes.insert(name.to_string(), Arc::downgrade(&l));
-    Ok(Shown::Volume(l))
-}
-
-/// The transfer function of `choice` for `l` in the TF file format.
-fn tf_value(l: &LoadedVolume, choice: &TfChoice) -> serde_json::Value {
-    l.facts.transfer_function(choice).ok().and_then(|t| serde_json::to_value(t).ok()).unwrap_or_default()
-}
-
-fn send_dataset(sh: &Shared, id: u64, shown: &Shown, view: &View) {
-    let m = match shown {
-        Shown::Volume(l) => {
-            DatasetMessage::volume(&l.name, &l.facts, l.volume.spacing(), &l.histogram, view, &l.texture.choice)
-        }
-        Shown::Mesh(m) => DatasetMessage {
-            name: m.name.clone(),
-            kind: "mesh".into(),
-            triangles: Some(m.renderer.triangles),
-            dims: [0; 3],
-            spacing: [0.0; 3],
-            range: [0.0; 2],
-            histogram: vec![],
-            tf: serde_json::Value::Null,
-            window: [0.0; 2],
-            iso: 0.0,
-            ct: false,
-            path: "mesh: physically based shading, the procedural sky and a sun".into(),
-        },
-    };
-    sh.send_json(id, &ServerMessage::Dataset(m));
-}
-
-fn send_slice(sh: &Shared, id: u64, l: &LoadedVolume, req: &crate::session::SliceRequest) {
-    let window = req.window.unwrap_or(l.facts.default_window());
-    let s = mobivis_data::slices::axis_slice(&l.volume, req, window);
-    // Slices are small and grey: high quality costs little.
-    match crate::encode::jpeg(&s.rgba, s.width, s.height, 90) {
-        Ok(jpeg) => {
-            let m = ServerMessage::Slice {
-                axis: ["x", "y", "z"][req.axis.min(2)].into(),
-                index: s.index,
-                count: s.count,
-                width: s.width,
-                height: s.height,
-                bytes: jpeg.len(),
-            };
-            sh.metrics.slice(jpeg.len());
-            sh.send_json(id, &m);
-            sh.send(id, Out::Binary(jpeg));
-        }
-        Err(e) => sh.send_error(id, "encode", e.to_string()),
-    }
-}
-
-/// Renders the session's next frame; sends it when it is one the client
-/// should see (interactive frames, the first full-resolution pass and the
-/// converged one — the passes between only accumulate).
-fn frame(sh: &Shared, gpu: &Gpu, caster: &VolumeRaycaster, id: u64, slot: &mut RenderSlot) {
-    let f = match slot.render.render(gpu, caster) {
-        Ok(Some(f)) => f,
-        Ok(None) => return,
-        Err(e) => {
-            sh.send_error(id, e.code(), e.to_string());
-            return;
-        }
-    };
-    let plan = f.plan;
-    let show = plan.interactive || plan.sampling.pass == 0 || f.converged;
-    if !show {
-        slot.render.report(&plan, f.render_ms);
-        return;
-    }
-    let pixels = f.width as u64 * f.height as u64;
-    let ticket = {
-        let mut st = sh.lock();
-        let Some(s) = st.sessions.get_mut(&id) else { return };
-        s.session.ticket(plan.interactive, pixels, slot.answers.take())
-    };
-    let t = Instant::now();
-    let jpeg = match crate::encode::jpeg(&f.rgba, f.width, f.height, ticket.quality) {
-        Ok(j) => j,
-        Err(e) => {
-            sh.send_error(id, "encode", e.to_string());
-            return;
-        }
-    };
-    let encode_ms = t.elapsed().as_secs_f64() * 1e3;
-    slot.render.report(&plan, f.render_ms + encode_ms);
-    let now = Instant::now();
-    let latency_ms = ticket.latency_ms(now);
-    let status = ServerMessage::Frame {
-        frame: ticket.frame,
-        width: f.width,
-        height: f.height,
-        bytes: jpeg.len(),
-        quality: ticket.quality,
-        render_ms: f.render_ms,
-        encode_ms,
-        interactive: plan.interactive,
-        pass: if plan.interactive { 0 } else { plan.sampling.pass },
-        converged: f.converged,
-        input_seq: ticket.input_seq,
-        latency_ms,
-        format: "jpeg".into(),
-    };
-    sh.metrics.frame(plan.interactive, jpeg.len(), f.render_ms, encode_ms, latency_ms);
-    let mut st = sh.lock();
-    if let Some(s) = st.sessions.get_mut(&id) {
-        s.session.sent(&ticket, jpeg.len(), now);
-        let _ = s.out.send(Out::Text(json(&status)));
-        let _ = s.out.send(Out::Binary(jpeg));
+/// The close for a WebSocket error (from its text: axum's WebSocket
+/// library is not ours to match on): too large 1009, text that is not
+/// UTF-8 1007, any other broken frame 1002.
+fn ws_error_close(e: &str) -> Out {
+    if e.contains("Space limit exceeded") || e.contains("too long") {
+        Out::Close(1009, "message too large")
+    } else if e.contains("UTF-8") {
+        Out::Close(1007, "text that is not UTF-8")
+    } else {
+        Out::Close(1002, "malformed WebSocket frame")
     }
 }
