@@ -9,7 +9,9 @@
 //!    client-measured input-to-frame latency.
 //! 2. **Sessions at ≥ 10 fps**: 1, 2, 3… sessions drag at once for
 //!    `probe_s` seconds each; the largest count whose slowest session still
-//!    received ≥ 10 interactive frames per second.
+//!    received ≥ 10 interactive frames per second. [`probe`] runs this
+//!    phase against several servers (`--servers N`), the sessions spread
+//!    over them.
 
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
@@ -17,6 +19,8 @@ use std::time::{Duration, Instant};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
 use tokio_tungstenite::tungstenite::Message;
+
+use std::net::SocketAddr;
 
 use crate::server::RunningServer;
 
@@ -98,8 +102,8 @@ struct Got {
 }
 
 impl Client {
-    async fn connect(server: &RunningServer, width: u32, height: u32) -> Result<Self, String> {
-        let url = format!("ws://{}/ws?token={}", server.addr, server.token.as_str());
+    async fn connect(addr: SocketAddr, token: &str, width: u32, height: u32) -> Result<Self, String> {
+        let url = format!("ws://{addr}/ws?token={token}");
         // No Nagle on the client either (a browser's WebSocket sets none).
         let (ws, _) =
             tokio_tungstenite::connect_async_with_config(url, None, true).await.map_err(|e| format!("connect: {e}"))?;
@@ -213,17 +217,17 @@ impl Client {
     }
 }
 
+fn runtime() -> Result<tokio::runtime::Runtime, String> {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().map_err(|e| e.to_string())
+}
+
 /// Runs the bench against `server`; see the module docs.
 pub fn run(server: &RunningServer, c: &BenchConfig) -> Result<BenchResult, String> {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .map_err(|e| e.to_string())?;
-    rt.block_on(async {
+    let (addr, token) = (server.addr, server.token.as_str());
+    runtime()?.block_on(async {
         let mut r = BenchResult::default();
         let settle = Duration::from_secs(120);
-        let mut one = Client::connect(server, c.width, c.height).await?;
+        let mut one = Client::connect(addr, token, c.width, c.height).await?;
         one.converge(settle, None).await?;
         one.drag(c.drag_s, &mut r.interactive).await?;
         let released = Instant::now();
@@ -231,34 +235,54 @@ pub fn run(server: &RunningServer, c: &BenchConfig) -> Result<BenchResult, Strin
         r.converge_ms = released.elapsed().as_secs_f64() * 1e3;
         r.still.seconds = r.converge_ms / 1e3;
         drop(one);
-        for n in 1..=c.max_sessions {
-            let mut clients = Vec::with_capacity(n);
-            for _ in 0..n {
-                clients.push(Client::connect(server, c.width, c.height).await?);
-            }
-            for cl in clients.iter_mut() {
-                cl.converge(settle, None).await?;
-            }
-            let probe_s = c.probe_s;
-            let tasks: Vec<_> = clients
-                .into_iter()
-                .map(|mut cl| {
-                    tokio::spawn(async move {
-                        let mut p = Phase::default();
-                        cl.drag(probe_s, &mut p).await.map(|()| p.ms.len() as f64 / p.seconds.max(1e-9))
-                    })
-                })
-                .collect();
-            let mut slowest = f64::INFINITY;
-            for t in tasks {
-                slowest = slowest.min(t.await.map_err(|e| e.to_string())??);
-            }
-            r.probes.push((n, slowest));
-            if slowest < MIN_FPS {
-                break;
-            }
-            r.max_sessions_at_10fps = n;
-        }
+        (r.probes, r.max_sessions_at_10fps) = probe_sessions(&[addr], token, c).await?;
         Ok(r)
     })
+}
+
+/// Phase 2 alone, against several servers that share `token` (the
+/// processes of a scale-out): `n` sessions spread round-robin over
+/// `servers`, as a proxy would, for `n` = 1, 2, 3… Returns each probe
+/// `(sessions, slowest session's fps)` and the most sessions that each kept
+/// [`MIN_FPS`].
+pub fn probe(servers: &[SocketAddr], token: &str, c: &BenchConfig) -> Result<(Vec<(usize, f64)>, usize), String> {
+    runtime()?.block_on(probe_sessions(servers, token, c))
+}
+
+async fn probe_sessions(
+    servers: &[SocketAddr],
+    token: &str,
+    c: &BenchConfig,
+) -> Result<(Vec<(usize, f64)>, usize), String> {
+    let settle = Duration::from_secs(120);
+    let (mut probes, mut held) = (Vec::new(), 0);
+    for n in 1..=c.max_sessions {
+        let mut clients = Vec::with_capacity(n);
+        for k in 0..n {
+            clients.push(Client::connect(servers[k % servers.len()], token, c.width, c.height).await?);
+        }
+        for cl in clients.iter_mut() {
+            cl.converge(settle, None).await?;
+        }
+        let probe_s = c.probe_s;
+        let tasks: Vec<_> = clients
+            .into_iter()
+            .map(|mut cl| {
+                tokio::spawn(async move {
+                    let mut p = Phase::default();
+                    cl.drag(probe_s, &mut p).await.map(|()| p.ms.len() as f64 / p.seconds.max(1e-9))
+                })
+            })
+            .collect();
+        let mut slowest = f64::INFINITY;
+        for t in tasks {
+            slowest = slowest.min(t.await.map_err(|e| e.to_string())??);
+        }
+        probes.push((n, slowest));
+        if slowest < MIN_FPS {
+            break;
+        }
+        held = n;
+    }
+    Ok((probes, held))
 }

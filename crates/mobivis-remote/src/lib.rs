@@ -24,7 +24,9 @@
 //!   wrong-token limit per address and the cap on what a session may have
 //!   queued unsent;
 //! - [`encode`]: RGBA frames to JPEG; [`metrics`]: Prometheus text;
-//! - [`bench`]: the WebSocket clients of `mobivis bench remote`.
+//! - [`bench`]: the WebSocket clients of `mobivis bench remote`;
+//!   [`client`]: a blocking client for scripts and tests, which restores
+//!   its view after a reconnect.
 //!
 //! Contract: nothing outside `--data` (and the `--web` build) is read or
 //! sent; a client sees dataset names and, for local rendering, file names
@@ -34,6 +36,7 @@
 pub mod auth;
 pub mod bench;
 pub mod catalog;
+pub mod client;
 pub mod encode;
 pub mod limits;
 pub mod metrics;

@@ -238,9 +238,12 @@ async fn slow_consumers_neither_grow_the_server_nor_slow_the_others() {
     // Two frames of 320×240 at most.
     assert!(max_queued <= 200e3, "{max_queued} bytes queued");
     assert!(rss.last().unwrap() - rss[0] < 64.0, "RSS {:.0} → {:.0} MB", rss[0], rss.last().unwrap());
-    // Flow control keeps both from costing the render thread much: 41.7
-    // fps beside them, 39.2 alone (lavapipe, 2 cores).
-    assert!(fps_with > 0.8 * fps_alone, "{fps_with:.1} fps beside slow clients, {fps_alone:.1} alone");
+    // Flow control keeps both from costing the render thread much: the
+    // 10 KB/s reader's few frames are all they take. Measured: 41.7 fps
+    // beside them, 39.2 alone (lavapipe); 26.3 and 32.0 (llvmpipe GL, a
+    // build running beside) — the frame rates of a shared 2-core machine
+    // move by 15 %.
+    assert!(fps_with > 0.7 * fps_alone, "{fps_with:.1} fps beside slow clients, {fps_alone:.1} alone");
     srv.shutdown();
 }
 

@@ -120,7 +120,7 @@ enum BenchWhat {
     /// Every AO algorithm naive, optimized and progressive: frame time, speed-up and error against ray-traced AO.
     Ao(Box<ao::BenchAoArgs>),
     /// The render server on loopback: render + encode ms and KB per frame while dragging and when still,
-    /// input-to-frame latency, and how many sessions each keep ≥ 10 fps.
+    /// input-to-frame latency, and how many sessions each keep ≥ 10 fps (on 1 … N processes with --servers N).
     Remote(Box<serve::BenchRemoteArgs>),
     /// The seed's AR table: frame times of the AR composite for a cup (25.6K), the teapot (15.7K) and the dragon
     /// (200K triangles), AO bake times, and the capture's time per frame.

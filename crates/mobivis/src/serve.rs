@@ -172,6 +172,62 @@ pub(crate) struct BenchRemoteArgs {
     /// Write the results as JSON.
     #[arg(long, value_name = "OUT.json")]
     pub(crate) json: Option<PathBuf>,
+    /// Scale-out: after the one-server run, probe the sessions held at ≥ 10 fps with 1, 2 … N `mobivis serve`
+    /// processes on this machine, the sessions spread over them (as nginx would; deploy/).
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub(crate) servers: usize,
+}
+
+/// `k` `mobivis serve` processes of this binary on loopback ports, one
+/// token; killed when dropped.
+struct Processes(Vec<(std::process::Child, SocketAddr)>);
+
+impl Drop for Processes {
+    fn drop(&mut self) {
+        for (c, _) in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn spawn_servers(
+    k: usize,
+    data: &std::path::Path,
+    dataset: Option<&str>,
+    token: &Token,
+    max: usize,
+) -> Result<Processes> {
+    use std::io::BufRead;
+    let exe = std::env::current_exe()?;
+    let mut procs = Processes(Vec::new());
+    for _ in 0..k {
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(["serve", "--bind", "127.0.0.1:0", "--remote-only", "--token", token.as_str()])
+            .arg("--data")
+            .arg(data)
+            .args(["--max-sessions", &(max + 1).to_string()])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null());
+        if let Some(d) = dataset {
+            cmd.args(["--dataset", d]);
+        }
+        let mut child = cmd.spawn()?;
+        let out = child.stdout.take().ok_or_else(|| anyhow::anyhow!("mobivis serve: no output"))?;
+        let mut lines = std::io::BufReader::new(out).lines();
+        let addr = loop {
+            let Some(line) = lines.next() else {
+                let _ = child.kill();
+                anyhow::bail!("mobivis serve stopped before it listened");
+            };
+            if let Some(rest) = line?.strip_prefix("open http://") {
+                break rest.split('/').next().unwrap_or_default().parse::<SocketAddr>()?;
+            }
+        };
+        std::thread::spawn(move || for _ in lines {});
+        procs.0.push((child, addr));
+    }
+    Ok(procs)
 }
 
 /// Runs `mobivis bench remote`: a server on loopback, clients over WebSocket.
@@ -187,6 +243,9 @@ pub(crate) fn run_bench(a: &BenchRemoteArgs) -> Result<()> {
     }
     if !(1..=256).contains(&a.max_sessions) {
         return Err(bad(format!("--max-sessions {}: use 1 to 256", a.max_sessions)));
+    }
+    if !(1..=16).contains(&a.servers) {
+        return Err(bad(format!("--servers {}: use 1 to 16", a.servers)));
     }
     let folder = match &a.data {
         Some(d) => Some(d.clone()),
@@ -231,12 +290,28 @@ pub(crate) fn run_bench(a: &BenchRemoteArgs) -> Result<()> {
     };
     let r = mobivis_remote::bench::run(&server, &c).map_err(|e| anyhow::anyhow!("bench remote: {e}"));
     server.shutdown();
+    // Scale-out: 1 … N processes, the same probe.
+    let mut scale = Vec::new();
+    if r.is_ok() && a.servers > 1 {
+        let token = Token::random().map_err(|e| anyhow::anyhow!("{e}"))?;
+        for k in 1..=a.servers {
+            let procs = spawn_servers(k, &data, Some(name.as_str()).filter(|n| !n.is_empty()), &token, a.max_sessions)?;
+            let addrs: Vec<SocketAddr> = procs.0.iter().map(|(_, a)| *a).collect();
+            let probed = mobivis_remote::bench::probe(&addrs, token.as_str(), &c)
+                .map_err(|e| anyhow::anyhow!("bench remote --servers {k}: {e}"))?;
+            drop(procs);
+            scale.push((k, probed));
+        }
+    }
     if let Some(dir) = phantom {
         let _ = std::fs::remove_dir_all(dir);
     }
     let r = r?;
-    report(&r, &caps, &name, width, height, a)
+    report(&r, &caps, &name, width, height, a, &scale)
 }
+
+/// Per process count: the probes and the sessions held at ≥ 10 fps.
+type Scale = [(usize, (Vec<(usize, f64)>, usize))];
 
 fn report(
     r: &mobivis_remote::bench::BenchResult,
@@ -245,6 +320,7 @@ fn report(
     width: u32,
     height: u32,
     a: &BenchRemoteArgs,
+    scale: &Scale,
 ) -> Result<()> {
     use mobivis_remote::bench::percentile as p;
     let kb = |v: &[usize]| v.iter().sum::<usize>() as f64 / v.len().max(1) as f64 / 1024.0;
@@ -280,10 +356,23 @@ fn report(
         r.max_sessions_at_10fps,
         probes.join(", ")
     );
+    if !scale.is_empty() {
+        println!("\n{:<10} {:>22}  slowest session per count", "processes", "sessions at ≥ 10 fps");
+        for (k, (probes, held)) in scale {
+            let p: Vec<String> = probes.iter().map(|(n, f)| format!("{n}: {f:.1} fps")).collect();
+            println!("{k:<10} {held:>22}  {}", p.join(", "));
+        }
+        println!(
+            "(the processes share this machine's {} CPU cores and its GPU, {}: more processes add render threads, \
+             not GPU time or cores)",
+            std::thread::available_parallelism().map_or(1, |n| n.get()),
+            caps.adapter
+        );
+    }
     println!(
         "ms: server render + read-back + JPEG encode per frame; latency: client-measured, input sent → frame received"
     );
-    let runs = vec![
+    let mut runs = vec![
         serde_json::json!({
             "name": "mobivis/interactive",
             "ms_p50": p(&i.ms, 0.5),
@@ -314,6 +403,16 @@ fn report(
             "height": height,
         }),
     ];
+    for (k, (probes, held)) in scale {
+        runs.push(serde_json::json!({
+            "name": format!("mobivis/servers-{k}"),
+            "processes": k,
+            "max_sessions_at_10fps": held,
+            "sessions_probed": probes.iter().map(|(n, f)| serde_json::json!({"sessions": n, "min_fps": f})).collect::<Vec<_>>(),
+            "width": width,
+            "height": height,
+        }));
+    }
     match &a.json {
         Some(path) => crate::bench::write_bench_json(path, "remote", caps, name, runs),
         None => Ok(()),

@@ -177,12 +177,15 @@ fn serve_refuses_bad_options_before_listening() {
         vec!["serve", "--data", d, "--token", "has spaces in it, sixteen+"],
         vec!["serve", "--data", d, "--max-sessions", "0"],
         vec!["serve", "--data", d, "--idle-timeout", "0"],
+        vec!["serve", "--data", d, "--gpu-memory", "0"],
+        vec!["serve", "--data", d, "--max-queued-mb", "0"],
         vec!["serve", "--data", "/nonexistent/folder"],
         vec!["serve", "--data", file.to_str().unwrap()],
         vec!["serve", "--data", d, "--dataset", "../etc"],
         vec!["serve", "--data", d, "--dataset", "missing"],
         vec!["bench", "remote", "--data", d, "--size", "8x8"],
         vec!["bench", "remote", "--data", d, "--drag-s", "0"],
+        vec!["bench", "remote", "--data", d, "--servers", "0"],
     ];
     for args in cases {
         let res = mobivis(&args);
