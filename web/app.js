@@ -29,7 +29,7 @@ const statusLine = $('status');
 const mctx = mprCanvas.getContext('2d');
 
 // What tests and the status line read.
-const stats = { frames: 0, slices: 0, bytes: 0, errors: [], last: null, latencies: [], connected: false, switches: [] };
+const stats = { frames: 0, slices: 0, bytes: 0, errors: [], last: null, latencies: [], connected: false, switches: [], reconnects: 0 };
 window.mobivis = stats;
 window.mobivisReady = false;
 window.mobivisError = null;
@@ -292,17 +292,51 @@ function currentDataset() {
   return $('dataset').value || (dataset && dataset.name) || url.dataset || (hello && hello.dataset) || servedDataset || null;
 }
 
+// This page's session id, the same across reconnects: a proxy in front of
+// several servers routes by it (deploy/nginx/mobivis.conf).
+const sessionId = Math.random().toString(36).slice(2, 10) + Date.now().toString(36);
+
+// Close codes after which another server (or this one, restarted) may take
+// the session: it went away (1001, 1006), restarts (1012) or is overloaded
+// (1013). After the others (an idle timeout, a GPU error, a slow client)
+// the page stays disconnected.
+const RECONNECT_CODES = [1001, 1006, 1012, 1013];
+
+// Opens a new remote session and sends the view again (switchTo replays
+// it), retrying with backoff for about half a minute.
+async function reconnect(code) {
+  for (let i = 0; i < 16; i++) {
+    await new Promise((ok) => setTimeout(ok, Math.min(2000, 100 * 2 ** i)));
+    if (renderer && renderer.kind !== 'remote') return; // the user switched meanwhile
+    try {
+      await switchTo('remote', `reconnected: the server went away (${code})`);
+      stats.reconnects += 1;
+      return;
+    } catch (e) {
+      setStatus(`the server went away (${code}): reconnecting (try ${i + 2})…`, true);
+    }
+  }
+  setStatus(`the server is gone (${code}) — reload to reconnect`, true);
+}
+
 async function openRemote() {
   // Imported with the token: the server answers nothing without it.
   const { RemoteRenderer } = await import(`./remote.js${query}`);
   const r = new RemoteRenderer({
     token,
+    session: sessionId,
     canvas: frameCanvas,
     onMessage,
     onSlice,
     onClose: (e) => {
       stats.connected = false;
-      if (renderer === r) setStatus(`disconnected (${e.code}${e.reason ? ': ' + e.reason : ''}) — reload to reconnect`, true);
+      if (renderer !== r) return;
+      if (RECONNECT_CODES.includes(e.code)) {
+        setStatus(`the server went away (${e.code}): reconnecting…`, true);
+        reconnect(e.code);
+      } else {
+        setStatus(`disconnected (${e.code}${e.reason ? ': ' + e.reason : ''}) — reload to reconnect`, true);
+      }
     },
   });
   hello = await r.start();

@@ -6,9 +6,10 @@
 'use strict';
 
 export class RemoteRenderer {
-  constructor({ token, canvas, onMessage, onSlice, onClose }) {
+  constructor({ token, session, canvas, onMessage, onSlice, onClose }) {
     this.kind = 'remote';
     this.token = token;
+    this.session = session || '';
     this.canvas = canvas;
     this.ctx = canvas.getContext('2d');
     this.onMessage = onMessage;
@@ -29,7 +30,8 @@ export class RemoteRenderer {
   start() {
     return new Promise((resolve, reject) => {
       const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
-      const ws = new WebSocket(`${proto}//${location.host}/ws?token=${encodeURIComponent(this.token)}`);
+      const sid = this.session ? `&session=${encodeURIComponent(this.session)}` : '';
+      const ws = new WebSocket(`${proto}//${location.host}/ws?token=${encodeURIComponent(this.token)}${sid}`);
       this.ws = ws;
       ws.binaryType = 'blob';
       let hello = false;

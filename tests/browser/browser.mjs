@@ -1,18 +1,24 @@
 // Headless Chromium test of the `mobivis serve` browser client: the page
 // loads, connects, shows a frame; a scripted drag on the 3D view changes
 // the frame; a drag on the transfer-function editor changes it again; the
-// MPR view shows a slice. Usage: node browser.mjs URL (the URL the server
-// printed). Uses the system Chromium (CHROMIUM, default /usr/bin/chromium):
-// never a downloaded browser.
+// MPR view shows a slice; then, given the server's pid, binary and data
+// folder, the server is killed and started again on the same port: the page
+// reconnects by itself and shows the same view. Usage: node browser.mjs URL
+// [PID BIN DATA] (the URL the server printed). Uses the system Chromium
+// (CHROMIUM, default /usr/bin/chromium): never a downloaded browser.
+import { spawn } from 'node:child_process';
 import { chromium } from 'playwright-core';
 
 const url = process.argv[2];
+const [serverPid, serverBin, serverData] = process.argv.slice(3);
+let restarted = null; // the server started again, killed on the way out
 if (!url) {
   console.error('usage: node browser.mjs http://ADDR/?token=TOKEN');
   process.exit(2);
 }
 const fail = (msg) => {
   console.error(`browser test: FAILED: ${msg}`);
+  if (restarted) restarted.kill('SIGKILL');
   process.exit(1);
 };
 
@@ -111,6 +117,30 @@ try {
   const d3 = changed(edited, cut);
   console.log(`cut at the slice: ${(d3 * 100).toFixed(1)} % of the samples changed`);
   if (d3 < 0.02) fail(`cutting at the slice did not change the frame (${(d3 * 100).toFixed(2)} % changed)`);
+  if (serverPid) {
+    // The server dies mid-session (SIGKILL: no close frame, code 1006) and
+    // comes back on the same port: the page reconnects and sends its view
+    // again — the camera, the edited transfer function, the cut.
+    const u = new URL(url);
+    frames = await page.evaluate(() => window.mobivis.frames);
+    const killedAt = Date.now();
+    process.kill(Number(serverPid), 'SIGKILL');
+    await page.waitForTimeout(300);
+    restarted = spawn(serverBin, ['serve', '--data', serverData, '--bind', u.host, '--token', u.searchParams.get('token')], {
+      stdio: 'ignore',
+    });
+    await page
+      .waitForFunction(() => window.mobivis.reconnects >= 1, null, { timeout: 30000 })
+      .catch(async () => fail(`no reconnect within 30 s of the kill: ${await page.locator('#status').innerText()}`));
+    await settle(frames, 'after the reconnect');
+    const back = Date.now() - killedAt;
+    const restored = await pixels();
+    const d4 = changed(cut, restored);
+    console.log(`server killed and restarted: the page was back with a converged frame ${back} ms later, ${(d4 * 100).toFixed(2)} % of the samples changed`);
+    if (d4 > 0.01) fail(`the view was not restored after the reconnect (${(d4 * 100).toFixed(2)} % changed)`);
+    // The failed connection attempts while the server was down are expected.
+    for (let i = errors.length - 1; i >= 0; i--) if (/WebSocket connection to .* failed/.test(errors[i])) errors.splice(i, 1);
+  }
   const status = await page.locator('#status').innerText();
   console.log(`status line: ${status}`);
   if (!/fps/.test(status) || !/KB\/frame/.test(status) || !/latency/.test(status)) fail(`status line: '${status}'`);
@@ -120,4 +150,5 @@ try {
   console.log(`browser test: ok (${st.frames} frames, ${st.slices} slices, ${(st.bytes / st.frames / 1024).toFixed(1)} KB per frame)`);
 } finally {
   await browser.close();
+  if (restarted) restarted.kill('SIGKILL');
 }

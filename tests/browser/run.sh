@@ -33,4 +33,4 @@ for _ in $(seq 1 100); do
 done
 [ -n "$url" ] || { echo "browser test: the server printed no URL"; cat "$work/serve.log"; exit 1; }
 echo "browser test: $url"
-node browser.mjs "$url"
+node browser.mjs "$url" "$pid" "$bin" "$work"
