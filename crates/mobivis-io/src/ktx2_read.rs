@@ -37,6 +37,9 @@ fn decode_rgb(path: &Path, format: ktx2::Format, bytes: &[u8]) -> Result<Vec<[f3
     })
 }
 
+/// The largest cube face side read (a 16384² RGBA16F face is 2 GiB).
+pub(crate) const MAX_CUBE_SIDE: u32 = 16384;
+
 fn texel_bytes(format: ktx2::Format) -> usize {
     if format == ktx2::Format::R16G16B16A16_SFLOAT { 8 } else { 4 }
 }
@@ -109,6 +112,9 @@ fn read_cube(path: &Path, codec: Option<&dyn BlockCodec>, alpha: bool) -> Result
         return Err(IoError::unsupported(path, "supercompressed KTX2"));
     }
     let size = h.pixel_width;
+    if size == 0 || size > MAX_CUBE_SIDE {
+        return Err(IoError::unsupported(path, format!("cube faces of {size} texels (1 to {MAX_CUBE_SIDE})")));
+    }
     if alpha && format != ktx2::Format::R16G16B16A16_SFLOAT {
         return Err(IoError::unsupported(path, "an RGBA cubemap must be R16G16B16A16_SFLOAT"));
     }
@@ -122,17 +128,22 @@ fn read_cube(path: &Path, codec: Option<&dyn BlockCodec>, alpha: bool) -> Result
     let mut levels = Vec::new();
     let mut alpha_levels = Vec::new();
     for (m, level) in reader.levels().enumerate() {
-        let s = (size >> m).max(1) as usize;
+        // A level index past 31 shifts the side to nothing (the fuzzer
+        // found the overflow): 1 texel, as every level past the last.
+        let s = u32::try_from(m).ok().and_then(|m| size.checked_shr(m)).unwrap_or(0).max(1) as usize;
+        // ≤ 16384² × 8 bytes: fits in a u64 everywhere, and in a usize once
+        // the data is known to hold it.
         let per_face = match codec {
-            Some(c) => c.format().image_bytes(s as u32, s as u32),
-            None => s * s * texel_bytes(format),
+            Some(c) => c.format().image_bytes(s as u32, s as u32) as u64,
+            None => s as u64 * s as u64 * texel_bytes(format) as u64,
         };
-        if level.data.len() < 6 * per_face {
+        if (level.data.len() as u64) < 6 * per_face {
             return Err(IoError::truncated(
                 path,
                 format!("mip {m} holds {} bytes, needs {}", level.data.len(), 6 * per_face),
             ));
         }
+        let per_face = per_face as usize;
         let mut faces: [Vec<[f32; 3]>; 6] = Default::default();
         let mut alpha_faces: [Vec<[f32; 3]>; 6] = Default::default();
         for face in Face::ALL {
@@ -166,10 +177,11 @@ pub fn read_ktx2_rg16f(path: &Path) -> Result<(u32, u32, Vec<[f32; 2]>), IoError
     }
     let (w, hgt) = (h.pixel_width, h.pixel_height.max(1));
     let level = reader.levels().next().ok_or_else(|| IoError::truncated(path, "no mip level"))?;
-    let need = w as usize * hgt as usize * 4;
-    if level.data.len() < need {
+    let need = u128::from(w) * u128::from(hgt) * 4;
+    if (level.data.len() as u128) < need {
         return Err(IoError::truncated(path, format!("level 0 holds {} bytes, needs {need}", level.data.len())));
     }
+    let need = need as usize;
     let texels = level.data[..need]
         .chunks_exact(4)
         .map(|c| [half::f16::from_le_bytes([c[0], c[1]]).to_f32(), half::f16::from_le_bytes([c[2], c[3]]).to_f32()])
